@@ -4,7 +4,11 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "shockdic", version, about = "Stereo DIC and shock metrics for plate-impact experiments")]
+#[command(
+    name = "shockdic",
+    version,
+    about = "Stereo DIC and shock metrics for plate-impact experiments"
+)]
 struct Cli {
     /// Silence progress bars and timing lines.
     #[arg(long, global = true)]

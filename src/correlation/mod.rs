@@ -1,0 +1,794 @@
+//! Subset digital image correlation: a displacement field between a reference and a deformed
+//! frame (or between the two cameras' reference frames for stereo).
+//!
+//! For every point of a regular grid (spacing `step_px`) a square subset of the reference is
+//! matched in the deformed frame with a first-order (affine) shape function by minimising the
+//! ZNSSD criterion ([`criterion`]) with inverse-compositional Gauss–Newton ([`icgn`]) on a
+//! cubic B-spline model of the deformed frame ([`interp`]). Initial guesses come from FFT
+//! cross-correlation at seed points and reliability-guided propagation ([`initial`]); in a
+//! frame sequence the previous frame's solution seeds the next ([`correlate_from`],
+//! [`correlate_sequence`]). Every point carries a [`PointStatus`]; failed points have NaN
+//! displacements.
+//!
+//! Conventions: pixel centres at integer coordinates, origin top-left, x right, y down. A
+//! point's `(x, y)` is its subset centre in the reference frame; `(u, v)` moves it to
+//! `(x + u, y + v)` in the deformed frame.
+//!
+//! Cost per point (subset n px): one `O(n)` pass to set up the reference subset and its Hessian,
+//! then per IC-GN iteration one pass of n B-spline evaluations (16 taps each) fused with the
+//! accumulation of the update; nothing is allocated per point.
+
+pub mod criterion;
+pub mod icgn;
+pub mod initial;
+pub mod interp;
+pub mod shape;
+pub mod status;
+pub mod subset;
+
+use std::io::Write;
+use std::path::Path;
+
+use rayon::prelude::*;
+
+use crate::io::Frame;
+use crate::{Error, Result};
+
+pub use icgn::{IcgnOutcome, IcgnSettings};
+use initial::{FftCc, Tile};
+use interp::{BSpline3, Bilinear, Interpolator};
+pub use shape::{ShapeFunction, Warp};
+pub use status::PointStatus;
+use subset::{ReferenceImage, ReferenceSubset};
+
+/// Which interpolation model of the deformed frame IC-GN samples.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+#[non_exhaustive]
+pub enum Interpolation {
+    /// Cubic B-spline with exact prefilter (use this).
+    #[default]
+    BSpline3,
+    /// Bilinear: only as a comparison (large systematic error).
+    Bilinear,
+}
+
+/// A rectangle of subset centres, inclusive, px.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Roi {
+    /// Left, px.
+    pub x0: usize,
+    /// Top, px.
+    pub y0: usize,
+    /// Right (inclusive), px.
+    pub x1: usize,
+    /// Bottom (inclusive), px.
+    pub y1: usize,
+}
+
+impl std::str::FromStr for Roi {
+    type Err = Error;
+    /// Parse `x0,y0,x1,y1`.
+    fn from_str(s: &str) -> Result<Self> {
+        let v: Vec<usize> = s
+            .split(',')
+            .map(|t| t.trim().parse::<usize>())
+            .collect::<std::result::Result<_, _>>()
+            .map_err(|e| Error::invalid("roi", format!("`{s}`: {e}; expected x0,y0,x1,y1")))?;
+        if v.len() != 4 {
+            return Err(Error::invalid(
+                "roi",
+                format!("`{s}`: expected four numbers x0,y0,x1,y1"),
+            ));
+        }
+        Ok(Roi {
+            x0: v[0],
+            y0: v[1],
+            x1: v[2],
+            y1: v[3],
+        })
+    }
+}
+
+/// Configuration of the correlation stage.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CorrelationConfig {
+    /// Subset side, px (odd, ≥ 7).
+    pub subset_px: usize,
+    /// Grid spacing of the points, px (≥ 1).
+    pub step_px: usize,
+    /// Subset shape function.
+    pub shape: ShapeFunction,
+    /// Interpolation of the deformed frame.
+    pub interpolation: Interpolation,
+    /// IC-GN stops when an update moves no subset pixel by more than this, px.
+    pub convergence_px: f64,
+    /// IC-GN iteration cap per point.
+    pub max_iterations: usize,
+    /// Points whose final ZNCC is below this are `LowCorrelation` (0 … 1).
+    pub min_cc: f64,
+    /// A subset whose weaker-direction mean squared gradient is below
+    /// `min_texture_snr · σ_noise²` is `LowTexture`.
+    pub min_texture_snr: f64,
+    /// Image noise σ, grey levels; `None` estimates it from the reference frame.
+    pub noise_sigma: Option<f64>,
+    /// FFT-CC search radius for seeds, px (covers the largest displacement or disparity).
+    pub search_px: usize,
+    /// Side of a propagation tile, px (tiles are solved independently, in parallel).
+    pub tile_px: usize,
+    /// The warped subset must stay this far inside the outer pixel centres, px: the B-spline's
+    /// boundary condition biases interpolation between the last two or three pixels of a frame
+    /// (by ~0.01 px at the last pixel, measured). The default ROI keeps reference subsets one
+    /// pixel farther inside.
+    pub border_px: usize,
+    /// Worker threads; 0 uses all available.
+    pub threads: usize,
+    /// Subset centres to correlate; `None` is every centre whose subset fits in the frame.
+    pub roi: Option<Roi>,
+    /// Usable pixels of the reference frame (row-major, `true` = use); `None` uses all.
+    pub mask: Option<Vec<bool>>,
+    /// Show a progress bar on stderr.
+    pub progress: bool,
+}
+
+impl Default for CorrelationConfig {
+    fn default() -> Self {
+        CorrelationConfig {
+            subset_px: 21,
+            step_px: 1,
+            shape: ShapeFunction::Affine,
+            interpolation: Interpolation::BSpline3,
+            convergence_px: 1e-3,
+            max_iterations: 30,
+            min_cc: 0.9,
+            min_texture_snr: 3.0,
+            noise_sigma: None,
+            search_px: 32,
+            tile_px: 64,
+            border_px: 2,
+            threads: 0,
+            roi: None,
+            mask: None,
+            progress: false,
+        }
+    }
+}
+
+impl CorrelationConfig {
+    /// Check the configuration on its own (frame-dependent checks happen in [`correlate`]).
+    pub fn validate(&self) -> Result<()> {
+        if self.subset_px < 7 || self.subset_px % 2 == 0 {
+            return Err(Error::invalid(
+                "subset_px",
+                format!("{} px: must be odd and at least 7", self.subset_px),
+            ));
+        }
+        if self.step_px == 0 {
+            return Err(Error::invalid("step_px", "must be at least 1 px"));
+        }
+        if !(self.convergence_px.is_finite() && self.convergence_px > 0.0) {
+            return Err(Error::invalid(
+                "convergence_px",
+                "must be a positive number of px",
+            ));
+        }
+        if self.max_iterations == 0 {
+            return Err(Error::invalid("max_iterations", "must be at least 1"));
+        }
+        if !(self.min_cc.is_finite() && (-1.0..=1.0).contains(&self.min_cc)) {
+            return Err(Error::invalid("min_cc", "must be in −1 … 1"));
+        }
+        if !(self.min_texture_snr.is_finite() && self.min_texture_snr >= 0.0) {
+            return Err(Error::invalid("min_texture_snr", "must be ≥ 0"));
+        }
+        if let Some(s) = self.noise_sigma {
+            if !(s.is_finite() && s > 0.0) {
+                return Err(Error::invalid(
+                    "noise_sigma",
+                    "must be a positive grey level",
+                ));
+            }
+        }
+        if self.tile_px == 0 {
+            return Err(Error::invalid("tile_px", "must be at least 1 px"));
+        }
+        if let Some(r) = self.roi {
+            if r.x1 < r.x0 || r.y1 < r.y0 {
+                return Err(Error::invalid("roi", "x1 ≥ x0 and y1 ≥ y0 required"));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// One point of a displacement field.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct FieldPoint {
+    /// Subset centre in the reference frame, px.
+    pub x: f64,
+    /// Subset centre in the reference frame, px.
+    pub y: f64,
+    /// Displacement, px (NaN unless converged).
+    pub u: f64,
+    /// Displacement, px (NaN unless converged).
+    pub v: f64,
+    /// ∂u/∂x.
+    pub du_dx: f64,
+    /// ∂u/∂y.
+    pub du_dy: f64,
+    /// ∂v/∂x.
+    pub dv_dx: f64,
+    /// ∂v/∂y.
+    pub dv_dy: f64,
+    /// ZNCC of the match (NaN when never evaluated).
+    pub cc: f64,
+    /// IC-GN iterations spent.
+    pub iterations: u32,
+    /// Outcome.
+    pub status: PointStatus,
+    /// Standard uncertainty of u from the residual and the subset's gradients, px.
+    pub sigma_u_px: f64,
+    /// Standard uncertainty of v, px.
+    pub sigma_v_px: f64,
+}
+
+impl FieldPoint {
+    /// The point's warp (zero where not valid).
+    pub fn warp(&self) -> Warp {
+        let z = |v: f64| if v.is_finite() { v } else { 0.0 };
+        Warp {
+            p: [
+                z(self.u),
+                z(self.du_dx),
+                z(self.du_dy),
+                z(self.v),
+                z(self.dv_dx),
+                z(self.dv_dy),
+            ],
+        }
+    }
+}
+
+/// A displacement field on a regular grid of subset centres.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Field {
+    /// Points per row.
+    pub nx: usize,
+    /// Rows.
+    pub ny: usize,
+    /// Subset side, px.
+    pub subset_px: usize,
+    /// Grid spacing, px.
+    pub step_px: usize,
+    /// Row-major points (`points[j * nx + i]`).
+    pub points: Vec<FieldPoint>,
+}
+
+impl Field {
+    /// Number of points with status `Converged`.
+    pub fn valid_count(&self) -> usize {
+        self.points.iter().filter(|p| p.status.is_valid()).count()
+    }
+
+    /// Mean IC-GN iterations over the valid points.
+    pub fn mean_iterations(&self) -> f64 {
+        let (s, n) = self
+            .points
+            .iter()
+            .filter(|p| p.status.is_valid())
+            .fold((0.0, 0usize), |(s, n), p| (s + p.iterations as f64, n + 1));
+        if n == 0 {
+            0.0
+        } else {
+            s / n as f64
+        }
+    }
+
+    /// The point whose subset centre is `(x, y)`, if it is on the grid.
+    pub fn at(&self, x: usize, y: usize) -> Option<&FieldPoint> {
+        let p0 = self.points.first()?;
+        let (x0, y0) = (p0.x as usize, p0.y as usize);
+        if x < x0 || y < y0 || (x - x0) % self.step_px != 0 || (y - y0) % self.step_px != 0 {
+            return None;
+        }
+        let (i, j) = ((x - x0) / self.step_px, (y - y0) / self.step_px);
+        if i >= self.nx || j >= self.ny {
+            return None;
+        }
+        self.points.get(j * self.nx + i)
+    }
+
+    /// Write the field as CSV: `x,y,u,v,cc,status,sigma_u,sigma_v,du_dx,du_dy,dv_dx,dv_dy,iterations`
+    /// (x, y, u, v, sigma in px; failed points have NaN u, v).
+    pub fn write_csv(&self, path: &Path) -> Result<()> {
+        let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
+        let mut w = std::io::BufWriter::new(file);
+        let io = |e| Error::io(path, e);
+        writeln!(
+            w,
+            "x,y,u,v,cc,status,sigma_u,sigma_v,du_dx,du_dy,dv_dx,dv_dy,iterations"
+        )
+        .map_err(io)?;
+        for p in &self.points {
+            writeln!(
+                w,
+                "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                p.x,
+                p.y,
+                p.u,
+                p.v,
+                p.cc,
+                p.status,
+                p.sigma_u_px,
+                p.sigma_v_px,
+                p.du_dx,
+                p.du_dy,
+                p.dv_dx,
+                p.dv_dy,
+                p.iterations
+            )
+            .map_err(io)?;
+        }
+        w.flush().map_err(io)
+    }
+}
+
+/// Internal per-point result.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct PointResult {
+    pub warp: Warp,
+    pub cc: f64,
+    pub iterations: u32,
+    pub status: PointStatus,
+    pub sigma_u: f64,
+    pub sigma_v: f64,
+}
+
+impl PointResult {
+    pub(crate) fn failed(status: PointStatus) -> Self {
+        PointResult {
+            warp: Warp::default(),
+            cc: f64::NAN,
+            iterations: 0,
+            status,
+            sigma_u: f64::NAN,
+            sigma_v: f64::NAN,
+        }
+    }
+}
+
+/// Per-thread buffers.
+pub(crate) struct Scratch {
+    rs: ReferenceSubset,
+    line: Vec<f32>,
+    fft: FftCc,
+}
+
+impl Scratch {
+    fn new(cfg: &CorrelationConfig) -> Self {
+        Scratch {
+            rs: ReferenceSubset::new(cfg.subset_px),
+            line: vec![0.0; cfg.subset_px],
+            fft: FftCc::new(cfg.subset_px, cfg.search_px),
+        }
+    }
+}
+
+/// The grid of points: centres `x0 + i·step`, `y0 + j·step`.
+#[derive(Debug, Clone, Copy)]
+struct Grid {
+    x0: usize,
+    y0: usize,
+    nx: usize,
+    ny: usize,
+    step: usize,
+}
+
+/// Everything a worker needs to solve points of one frame pair.
+pub(crate) struct Context<'a> {
+    reference: &'a ReferenceImage,
+    deformed: &'a Frame,
+    def: &'a dyn SolvePoints,
+    grid: Grid,
+    subset_half: usize,
+    pub(crate) step_px: usize,
+    pub(crate) seed_spacing_points: usize,
+    pub(crate) max_seed_attempts: usize,
+    settings: IcgnSettings,
+    min_cc: f64,
+    min_texture: f64,
+}
+
+/// Object-safe bridge to the monomorphised IC-GN (one vtable call per point, not per pixel).
+trait SolvePoints: Sync {
+    fn solve(
+        &self,
+        rs: &ReferenceSubset,
+        guess: Warp,
+        s: &IcgnSettings,
+        line: &mut [f32],
+    ) -> IcgnOutcome;
+}
+
+struct Solver<I: Interpolator>(I);
+
+impl<I: Interpolator> SolvePoints for Solver<I> {
+    fn solve(
+        &self,
+        rs: &ReferenceSubset,
+        guess: Warp,
+        s: &IcgnSettings,
+        line: &mut [f32],
+    ) -> IcgnOutcome {
+        icgn::solve(rs, &self.0, guess, s, line)
+    }
+}
+
+impl Context<'_> {
+    /// Status of a point that cannot be correlated at all (subset outside, centre masked).
+    pub(crate) fn precheck(&self, gi: usize, gj: usize) -> Option<PointStatus> {
+        let (cx, cy) = self.centre(gi, gj);
+        let h = self.reference_half();
+        if cx < h || cy < h || cx + h >= self.reference.width || cy + h >= self.reference.height {
+            return Some(PointStatus::OutOfBounds);
+        }
+        if !self.reference.usable(cx, cy) {
+            return Some(PointStatus::Masked);
+        }
+        if self.reference.texture(cx, cy, h) < self.min_texture {
+            return Some(PointStatus::LowTexture);
+        }
+        None
+    }
+
+    fn reference_half(&self) -> usize {
+        self.subset_half
+    }
+
+    fn centre(&self, gi: usize, gj: usize) -> (usize, usize) {
+        (
+            self.grid.x0 + gi * self.grid.step,
+            self.grid.y0 + gj * self.grid.step,
+        )
+    }
+
+    /// Solve grid point `(gi, gj)` from `guess`.
+    pub(crate) fn solve_point(
+        &self,
+        gi: usize,
+        gj: usize,
+        guess: Warp,
+        sc: &mut Scratch,
+    ) -> PointResult {
+        let (cx, cy) = self.centre(gi, gj);
+        if let Err(st) = sc.rs.load(self.reference, cx, cy) {
+            return PointResult::failed(st);
+        }
+        if sc.rs.texture < self.min_texture {
+            return PointResult::failed(PointStatus::LowTexture);
+        }
+        let o = self.def.solve(&sc.rs, guess, &self.settings, &mut sc.line);
+        let mut status = o.status;
+        if status == PointStatus::Converged && (o.cc.is_nan() || o.cc < self.min_cc) {
+            status = PointStatus::LowCorrelation;
+        }
+        PointResult {
+            warp: o.warp,
+            cc: o.cc,
+            iterations: o.iterations,
+            status,
+            sigma_u: o.sigma_u_px,
+            sigma_v: o.sigma_v_px,
+        }
+    }
+
+    /// Solve grid point `(gi, gj)` from an FFT-CC guess.
+    pub(crate) fn solve_seed(&self, gi: usize, gj: usize, sc: &mut Scratch) -> PointResult {
+        let (cx, cy) = self.centre(gi, gj);
+        match initial::fft_guess(&mut sc.fft, self.reference, self.deformed, cx, cy) {
+            Some(g) => self.solve_point(gi, gj, g, sc),
+            None => PointResult::failed(PointStatus::NoInitialGuess),
+        }
+    }
+}
+
+/// Correlate `deformed` against `reference`: FFT-CC seeds and reliability-guided propagation.
+///
+/// Also the stereo matching between the two cameras' reference frames (set `search_px` above
+/// the largest disparity).
+pub fn correlate(reference: &Frame, deformed: &Frame, cfg: &CorrelationConfig) -> Result<Field> {
+    run(reference, deformed, cfg, None)
+}
+
+/// Correlate `deformed` against `reference`, seeding every point from `previous` (a field of
+/// the same grid, typically the preceding frame of a sequence). Points whose seeded solve fails
+/// are retried by propagation from valid neighbours, then from FFT-CC seeds.
+pub fn correlate_from(
+    reference: &Frame,
+    deformed: &Frame,
+    cfg: &CorrelationConfig,
+    previous: &Field,
+) -> Result<Field> {
+    run(reference, deformed, cfg, Some(previous))
+}
+
+/// Correlate every frame of a sequence against `reference`; frame k + 1 is seeded from the
+/// solution of frame k.
+pub fn correlate_sequence(
+    reference: &Frame,
+    frames: &[Frame],
+    cfg: &CorrelationConfig,
+) -> Result<Vec<Field>> {
+    let mut out: Vec<Field> = Vec::with_capacity(frames.len());
+    for (k, f) in frames.iter().enumerate() {
+        let field = match out.last() {
+            None => correlate(reference, f, cfg),
+            Some(prev) => correlate_from(reference, f, cfg, prev),
+        }
+        .map_err(|e| match e {
+            Error::Invalid { what, message } => Error::Invalid {
+                what: format!("frame {k}: {what}"),
+                message,
+            },
+            other => other,
+        })?;
+        out.push(field);
+    }
+    Ok(out)
+}
+
+fn make_grid(reference: &Frame, cfg: &CorrelationConfig) -> Result<Grid> {
+    // One pixel of slack beyond the border, so that small motions keep edge points valid.
+    let h = cfg.subset_px / 2 + cfg.border_px + 1;
+    let (w, ht) = (reference.width, reference.height);
+    let roi = match cfg.roi {
+        Some(r) => {
+            if r.x1 >= w || r.y1 >= ht {
+                return Err(Error::invalid(
+                    "roi",
+                    format!(
+                        "{},{},{},{} reaches outside the {w}x{ht} px frame",
+                        r.x0, r.y0, r.x1, r.y1
+                    ),
+                ));
+            }
+            r
+        }
+        None => {
+            if w < 2 * h + 1 || ht < 2 * h + 1 {
+                return Err(Error::invalid(
+                    "subset_px",
+                    format!(
+                        "{} px subsets (plus the {} px border) do not fit in a {w}x{ht} px frame",
+                        cfg.subset_px, cfg.border_px
+                    ),
+                ));
+            }
+            Roi {
+                x0: h,
+                y0: h,
+                x1: w - 1 - h,
+                y1: ht - 1 - h,
+            }
+        }
+    };
+    Ok(Grid {
+        x0: roi.x0,
+        y0: roi.y0,
+        nx: (roi.x1 - roi.x0) / cfg.step_px + 1,
+        ny: (roi.y1 - roi.y0) / cfg.step_px + 1,
+        step: cfg.step_px,
+    })
+}
+
+fn run(
+    reference: &Frame,
+    deformed: &Frame,
+    cfg: &CorrelationConfig,
+    previous: Option<&Field>,
+) -> Result<Field> {
+    cfg.validate()?;
+    for (name, f) in [("reference frame", reference), ("deformed frame", deformed)] {
+        if f.data.len() != f.width * f.height || f.width == 0 || f.height == 0 {
+            return Err(Error::invalid(
+                name,
+                format!("{}x{} px but {} samples", f.width, f.height, f.data.len()),
+            ));
+        }
+        if f.data.iter().any(|v| !v.is_finite()) {
+            return Err(Error::invalid(name, "contains NaN or infinite grey levels"));
+        }
+    }
+    if reference.width != deformed.width || reference.height != deformed.height {
+        return Err(Error::invalid(
+            "deformed frame",
+            format!(
+                "{}x{} px but the reference is {}x{} px",
+                deformed.width, deformed.height, reference.width, reference.height
+            ),
+        ));
+    }
+    if let Some(m) = &cfg.mask {
+        if m.len() != reference.width * reference.height {
+            return Err(Error::invalid(
+                "mask",
+                format!(
+                    "{} values for a {}x{} px frame",
+                    m.len(),
+                    reference.width,
+                    reference.height
+                ),
+            ));
+        }
+    }
+    let grid = make_grid(reference, cfg)?;
+    if let Some(p) = previous {
+        let first = p.points.first();
+        let same = p.nx == grid.nx
+            && p.ny == grid.ny
+            && p.step_px == grid.step
+            && first.is_some_and(|q| q.x == grid.x0 as f64 && q.y == grid.y0 as f64);
+        if !same {
+            return Err(Error::invalid(
+                "previous field",
+                "its grid differs from this configuration's (subset, step, ROI)",
+            ));
+        }
+    }
+    let sigma = cfg
+        .noise_sigma
+        .unwrap_or_else(|| criterion::estimate_noise_sigma(reference));
+    let work = |def: &dyn SolvePoints, refimg: &ReferenceImage| -> Result<Field> {
+        let ctx = Context {
+            reference: refimg,
+            deformed,
+            def,
+            grid,
+            subset_half: cfg.subset_px / 2,
+            step_px: cfg.step_px,
+            seed_spacing_points: (16 / cfg.step_px).max(1),
+            max_seed_attempts: 16,
+            settings: IcgnSettings {
+                convergence_px: cfg.convergence_px,
+                max_iterations: cfg.max_iterations,
+                max_excursion_px: (cfg.subset_px / 2) as f64,
+                border_px: cfg.border_px as f64,
+            },
+            min_cc: cfg.min_cc,
+            min_texture: cfg.min_texture_snr * sigma * sigma,
+        };
+        run_grid(&ctx, cfg, previous)
+    };
+    let mask = cfg.mask.as_deref();
+    let go = || match cfg.interpolation {
+        Interpolation::BSpline3 => {
+            let r = BSpline3::new(reference);
+            let refimg = ReferenceImage::new(reference, &r, mask);
+            drop(r);
+            work(&Solver(BSpline3::new(deformed)), &refimg)
+        }
+        Interpolation::Bilinear => {
+            let r = Bilinear::new(reference);
+            let refimg = ReferenceImage::new(reference, &r, mask);
+            work(&Solver(Bilinear::new(deformed)), &refimg)
+        }
+    };
+    if cfg.threads == 0 {
+        go()
+    } else {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(cfg.threads)
+            .build()
+            .map_err(|e| Error::invalid("threads", e.to_string()))?;
+        pool.install(go)
+    }
+}
+
+fn run_grid(ctx: &Context<'_>, cfg: &CorrelationConfig, previous: Option<&Field>) -> Result<Field> {
+    let grid = ctx.grid;
+    let tile_pts = (cfg.tile_px / cfg.step_px).max(1);
+    let mut tiles = Vec::new();
+    for j0 in (0..grid.ny).step_by(tile_pts) {
+        for i0 in (0..grid.nx).step_by(tile_pts) {
+            tiles.push(Tile {
+                i0,
+                i1: (i0 + tile_pts).min(grid.nx),
+                j0,
+                j1: (j0 + tile_pts).min(grid.ny),
+            });
+        }
+    }
+    // Seeded pass: every point with a valid previous solution starts from it.
+    let seeded: Vec<Option<PointResult>> = match previous {
+        None => vec![None; grid.nx * grid.ny],
+        Some(prev) => prev
+            .points
+            .par_iter()
+            .enumerate()
+            .map_init(
+                || Scratch::new(cfg),
+                |sc, (k, p)| {
+                    if p.status.is_valid() {
+                        Some(ctx.solve_point(k % grid.nx, k / grid.nx, p.warp(), sc))
+                    } else {
+                        None
+                    }
+                },
+            )
+            .collect(),
+    };
+    let bar = if cfg.progress {
+        indicatif::ProgressBar::new(tiles.len() as u64).with_message("correlating")
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let solved: Vec<Vec<PointResult>> = tiles
+        .par_iter()
+        .map_init(
+            || Scratch::new(cfg),
+            |sc, t| {
+                let mut preset = Vec::with_capacity((t.i1 - t.i0) * (t.j1 - t.j0));
+                for j in t.j0..t.j1 {
+                    for i in t.i0..t.i1 {
+                        preset.push(seeded[j * grid.nx + i]);
+                    }
+                }
+                let r = initial::propagate_tile(ctx, *t, preset, sc);
+                bar.inc(1);
+                r
+            },
+        )
+        .collect();
+    bar.finish_and_clear();
+    let nan = f64::NAN;
+    let mut points = vec![
+        FieldPoint {
+            x: 0.0,
+            y: 0.0,
+            u: nan,
+            v: nan,
+            du_dx: nan,
+            du_dy: nan,
+            dv_dx: nan,
+            dv_dy: nan,
+            cc: nan,
+            iterations: 0,
+            status: PointStatus::NoInitialGuess,
+            sigma_u_px: nan,
+            sigma_v_px: nan,
+        };
+        grid.nx * grid.ny
+    ];
+    for (k, p) in points.iter_mut().enumerate() {
+        let (cx, cy) = ctx.centre(k % grid.nx, k / grid.nx);
+        p.x = cx as f64;
+        p.y = cy as f64;
+    }
+    for (t, res) in tiles.iter().zip(solved) {
+        let tw = t.i1 - t.i0;
+        for (k, r) in res.into_iter().enumerate() {
+            let (i, j) = (t.i0 + k % tw, t.j0 + k / tw);
+            let p = &mut points[j * grid.nx + i];
+            p.cc = r.cc;
+            p.iterations = r.iterations;
+            p.status = r.status;
+            if r.status.is_valid() {
+                let w = r.warp.p;
+                p.u = w[0];
+                p.du_dx = w[1];
+                p.du_dy = w[2];
+                p.v = w[3];
+                p.dv_dx = w[4];
+                p.dv_dy = w[5];
+                p.sigma_u_px = r.sigma_u;
+                p.sigma_v_px = r.sigma_v;
+            }
+        }
+    }
+    Ok(Field {
+        nx: grid.nx,
+        ny: grid.ny,
+        subset_px: cfg.subset_px,
+        step_px: cfg.step_px,
+        points,
+    })
+}

@@ -1,0 +1,395 @@
+//! Reference subsets and everything about them that IC-GN precomputes once per point.
+//!
+//! A subset is the square of `size × size` pixels (size odd) centred on an integer pixel.
+//! With the reference gradients `∇f` known at every pixel, the inverse-compositional scheme
+//! needs per point only: the steepest-descent images `J_i = ∇f_i · ∂W/∂p` at `p = 0`,
+//! the Gauss–Newton Hessian `H = Σ J_iᵀ J_i` and its inverse (Pan, Li & Tong 2013, "Fast, robust
+//! and accurate digital image correlation calculation without redundant computations",
+//! Exp. Mech. 53, 1277, doi:10.1007/s11340-013-9717-6, eqs. 11–14), plus the zero-mean reference
+//! values. Since `J_i = [f_x, f_x ξ, f_x η, f_y, f_y ξ, f_y η]`, `H` is assembled from 18 moments
+//! `Σ f_a f_b ξ^m η^n` (m + n ≤ 2), accumulated row by row.
+//!
+//! Masked pixels get weight 0: the sums run over the unmasked part of the square only.
+
+use super::interp::Interpolator;
+use super::status::PointStatus;
+use crate::io::Frame;
+
+/// The reference frame with its model gradients at every pixel, computed once per frame.
+#[derive(Debug, Clone)]
+pub struct ReferenceImage {
+    /// Width, px.
+    pub width: usize,
+    /// Height, px.
+    pub height: usize,
+    pub(crate) f: Vec<f32>,
+    pub(crate) gx: Vec<f32>,
+    pub(crate) gy: Vec<f32>,
+    /// 1 where usable, 0 where masked.
+    pub(crate) weight: Option<Vec<f32>>,
+    /// Summed-area tables (`(w+1)×(h+1)`) of `w·f_x²`, `w·f_y²` and `w`, for the texture test.
+    sat: [Vec<f64>; 3],
+}
+
+impl ReferenceImage {
+    /// Take the grey levels of `frame` and the gradients of its interpolation model `interp`
+    /// (built from the same frame). `mask` (row-major, `true` = usable) is optional.
+    pub fn new<I: Interpolator>(frame: &Frame, interp: &I, mask: Option<&[bool]>) -> Self {
+        let (w, h) = (frame.width, frame.height);
+        let mut gx = vec![0.0; w * h];
+        let mut gy = vec![0.0; w * h];
+        for j in 0..h {
+            for i in 0..w {
+                let [a, b] = interp.gradient_at_node(i, j);
+                gx[j * w + i] = a;
+                gy[j * w + i] = b;
+            }
+        }
+        let weight: Option<Vec<f32>> =
+            mask.map(|m| m.iter().map(|&u| if u { 1.0 } else { 0.0 }).collect());
+        let iw = w + 1;
+        let mut sat = [
+            vec![0.0; iw * (h + 1)],
+            vec![0.0; iw * (h + 1)],
+            vec![0.0; iw * (h + 1)],
+        ];
+        for j in 0..h {
+            for i in 0..w {
+                let k = j * w + i;
+                let wk = weight.as_ref().map_or(1.0, |m| m[k] as f64);
+                let vals = [wk * (gx[k] as f64).powi(2), wk * (gy[k] as f64).powi(2), wk];
+                for (t, v) in sat.iter_mut().zip(vals) {
+                    t[(j + 1) * iw + i + 1] =
+                        v + t[j * iw + i + 1] + t[(j + 1) * iw + i] - t[j * iw + i];
+                }
+            }
+        }
+        ReferenceImage {
+            width: w,
+            height: h,
+            f: frame.data.clone(),
+            gx,
+            gy,
+            weight,
+            sat,
+        }
+    }
+
+    /// `min(Σ w f_x², Σ w f_y²) / Σ w` over the square of half-width `half` centred on
+    /// `(cx, cy)`, which must lie inside the frame: the weaker direction's mean squared
+    /// gradient, grey levels²/px².
+    pub fn texture(&self, cx: usize, cy: usize, half: usize) -> f64 {
+        let iw = self.width + 1;
+        let (x0, y0, x1, y1) = (cx - half, cy - half, cx + half + 1, cy + half + 1);
+        let area =
+            |t: &[f64]| t[y1 * iw + x1] - t[y0 * iw + x1] - t[y1 * iw + x0] + t[y0 * iw + x0];
+        let n = area(&self.sat[2]);
+        if n <= 0.0 {
+            return 0.0;
+        }
+        area(&self.sat[0]).min(area(&self.sat[1])) / n
+    }
+
+    /// Whether pixel `(x, y)` is usable (inside and not masked).
+    pub fn usable(&self, x: usize, y: usize) -> bool {
+        x < self.width
+            && y < self.height
+            && self
+                .weight
+                .as_ref()
+                .is_none_or(|w| w[y * self.width + x] > 0.0)
+    }
+}
+
+/// One reference subset, ready for IC-GN. Buffers are reused from point to point.
+#[derive(Debug, Clone)]
+pub struct ReferenceSubset {
+    /// Side length, px (odd).
+    pub size: usize,
+    /// `(size − 1) / 2`.
+    pub half: usize,
+    /// Centre, px.
+    pub cx: usize,
+    /// Centre, px.
+    pub cy: usize,
+    /// Per pixel: weight, weighted zero-mean grey level, weighted gradients (row-major subset).
+    pub(crate) w: Vec<f32>,
+    pub(crate) fcw: Vec<f32>,
+    pub(crate) gxw: Vec<f32>,
+    pub(crate) gyw: Vec<f32>,
+    /// Offsets `ξ` of one row, `−half … half`.
+    pub(crate) xi: Vec<f32>,
+    /// Number of (unmasked) pixels.
+    pub n_eff: f64,
+    /// Mean reference grey level `f̄`.
+    pub f_mean: f64,
+    /// `Δf = √Σ(f − f̄)²`.
+    pub delta_f: f64,
+    /// `Σ J_iᵀ (f_i − f̄)`.
+    pub(crate) a: [f64; 6],
+    /// `Σ J_iᵀ`.
+    pub(crate) s: [f64; 6],
+    /// `H̃⁻¹`, the inverse of the ZNSSD Gauss–Newton Hessian.
+    pub(crate) hinv: [[f64; 6]; 6],
+    /// `min(Σf_x², Σf_y²) / n`: the weaker direction's mean squared gradient, grey levels²/px².
+    pub texture: f64,
+}
+
+impl ReferenceSubset {
+    /// Buffers for subsets of `size` px (odd).
+    pub fn new(size: usize) -> Self {
+        let n = size * size;
+        let half = size / 2;
+        ReferenceSubset {
+            size,
+            half,
+            cx: 0,
+            cy: 0,
+            w: vec![0.0; n],
+            fcw: vec![0.0; n],
+            gxw: vec![0.0; n],
+            gyw: vec![0.0; n],
+            xi: (0..size).map(|k| k as f32 - half as f32).collect(),
+            n_eff: 0.0,
+            f_mean: 0.0,
+            delta_f: 0.0,
+            a: [0.0; 6],
+            s: [0.0; 6],
+            hinv: [[0.0; 6]; 6],
+            texture: 0.0,
+        }
+    }
+
+    /// Load the subset centred on `(cx, cy)`. Fails with [`PointStatus::OutOfBounds`] when the
+    /// square leaves the image, [`PointStatus::Masked`] when the centre is masked, and
+    /// [`PointStatus::LowTexture`] when the Hessian is singular.
+    #[allow(clippy::needless_range_loop)]
+    pub fn load(&mut self, img: &ReferenceImage, cx: usize, cy: usize) -> Result<(), PointStatus> {
+        let (size, half) = (self.size, self.half);
+        if cx < half || cy < half || cx + half >= img.width || cy + half >= img.height {
+            return Err(PointStatus::OutOfBounds);
+        }
+        if !img.usable(cx, cy) {
+            return Err(PointStatus::Masked);
+        }
+        self.cx = cx;
+        self.cy = cy;
+        let w = img.width;
+        // Pass 1: weights and the mean.
+        let mut sum_w = 0.0f64;
+        let mut sum_f = 0.0f64;
+        for r in 0..size {
+            let src = (cy + r - half) * w + cx - half;
+            let frow = &img.f[src..src + size];
+            let wrow = &mut self.w[r * size..(r + 1) * size];
+            match &img.weight {
+                Some(m) => wrow.copy_from_slice(&m[src..src + size]),
+                None => wrow.fill(1.0),
+            }
+            let (mut sw, mut sf) = (0.0f32, 0.0f32);
+            for (&wk, &fk) in wrow.iter().zip(frow) {
+                sw += wk;
+                sf += wk * fk;
+            }
+            sum_w += sw as f64;
+            sum_f += sf as f64;
+        }
+        if sum_w < 7.0 {
+            return Err(PointStatus::LowTexture);
+        }
+        let fm = sum_f / sum_w;
+        let fm32 = fm as f32;
+        // Pass 2: zero-mean values, weighted gradients, and the moments.
+        let mut df2 = 0.0f64;
+        let mut a = [0.0f64; 6];
+        let mut s = [0.0f64; 6];
+        // m[p][k]: p ∈ {xx, xy, yy}, k ∈ {1, ξ, η, ξ², ξη, η²}
+        let mut m = [[0.0f64; 6]; 3];
+        for r in 0..size {
+            let eta = r as f64 - half as f64;
+            let src = (cy + r - half) * w + cx - half;
+            let o = r * size;
+            let frow = &img.f[src..src + size];
+            let gxr = &img.gx[src..src + size];
+            let gyr = &img.gy[src..src + size];
+            let mut rf2 = 0.0f32;
+            let mut ra = [0.0f32; 4]; // Σ w fc gx, Σ w fc gx ξ, Σ w fc gy, Σ w fc gy ξ
+            let mut rs = [0.0f32; 4]; // Σ w gx, Σ w gx ξ, Σ w gy, Σ w gy ξ
+            let mut rm = [[0.0f32; 3]; 3]; // p × {1, ξ, ξ²}
+            for k in 0..size {
+                let wk = self.w[o + k];
+                let fc = frow[k] - fm32;
+                let xi = self.xi[k];
+                let gx = wk * gxr[k];
+                let gy = wk * gyr[k];
+                let fcw = wk * fc;
+                self.fcw[o + k] = fcw;
+                self.gxw[o + k] = gx;
+                self.gyw[o + k] = gy;
+                rf2 += fcw * fc;
+                ra[0] += fcw * gx;
+                ra[1] += fcw * gx * xi;
+                ra[2] += fcw * gy;
+                ra[3] += fcw * gy * xi;
+                rs[0] += gx;
+                rs[1] += gx * xi;
+                rs[2] += gy;
+                rs[3] += gy * xi;
+                let pxx = gx * gxr[k];
+                let pxy = gx * gyr[k];
+                let pyy = gy * gyr[k];
+                for (rmp, pp) in rm.iter_mut().zip([pxx, pxy, pyy]) {
+                    rmp[0] += pp;
+                    rmp[1] += pp * xi;
+                    rmp[2] += pp * xi * xi;
+                }
+            }
+            df2 += rf2 as f64;
+            let ra: [f64; 4] = ra.map(|v| v as f64);
+            let rs: [f64; 4] = rs.map(|v| v as f64);
+            a[0] += ra[0];
+            a[1] += ra[1];
+            a[2] += ra[0] * eta;
+            a[3] += ra[2];
+            a[4] += ra[3];
+            a[5] += ra[2] * eta;
+            s[0] += rs[0];
+            s[1] += rs[1];
+            s[2] += rs[0] * eta;
+            s[3] += rs[2];
+            s[4] += rs[3];
+            s[5] += rs[2] * eta;
+            for (mp, rmp) in m.iter_mut().zip(&rm) {
+                let (r0, r1, r2) = (rmp[0] as f64, rmp[1] as f64, rmp[2] as f64);
+                mp[0] += r0;
+                mp[1] += r1;
+                mp[2] += r0 * eta;
+                mp[3] += r2;
+                mp[4] += r1 * eta;
+                mp[5] += r0 * eta * eta;
+            }
+        }
+        self.n_eff = sum_w;
+        self.f_mean = fm;
+        self.delta_f = df2.sqrt();
+        self.a = a;
+        self.s = s;
+        self.texture = m[0][0].min(m[2][0]) / sum_w;
+        // H from the moments: block (a, b) of J = [g_a·(1, ξ, η)] has entries Σ g_a g_b φ_i φ_j.
+        let block = |mm: &[f64; 6]| -> [[f64; 3]; 3] {
+            [
+                [mm[0], mm[1], mm[2]],
+                [mm[1], mm[3], mm[4]],
+                [mm[2], mm[4], mm[5]],
+            ]
+        };
+        let (bxx, bxy, byy) = (block(&m[0]), block(&m[1]), block(&m[2]));
+        let mut h = [[0.0f64; 6]; 6];
+        for i in 0..3 {
+            for j in 0..3 {
+                h[i][j] = bxx[i][j];
+                h[i][j + 3] = bxy[i][j];
+                h[i + 3][j] = bxy[j][i];
+                h[i + 3][j + 3] = byy[i][j];
+            }
+        }
+        // The exact Gauss–Newton Hessian of ZNSSD: the steepest-descent images with their mean
+        // and their component along f − f̄ projected out (the criterion ignores offset and
+        // contrast), H̃ = H − S Sᵀ/n − A Aᵀ/Δf². Without the projection the steps are too short
+        // along directions that change the subset's mean or contrast, and small noisy subsets
+        // creep for dozens of iterations.
+        let df2 = self.delta_f * self.delta_f;
+        if df2.is_nan() || df2 <= 0.0 {
+            return Err(PointStatus::LowTexture);
+        }
+        for i in 0..6 {
+            for j in 0..6 {
+                h[i][j] -= s[i] * s[j] / sum_w + a[i] * a[j] / df2;
+            }
+        }
+        match invert_spd6(&h) {
+            Some(inv) => {
+                self.hinv = inv;
+                Ok(())
+            }
+            None => Err(PointStatus::LowTexture),
+        }
+    }
+}
+
+/// Inverse of a symmetric positive-definite 6×6 matrix by Cholesky factorisation; `None` if
+/// it is not positive definite (to a relative tolerance).
+#[allow(clippy::needless_range_loop)]
+pub(crate) fn invert_spd6(a: &[[f64; 6]; 6]) -> Option<[[f64; 6]; 6]> {
+    const N: usize = 6;
+    let scale = (0..N).map(|i| a[i][i].abs()).fold(0.0, f64::max);
+    if !(scale > 0.0 && scale.is_finite()) {
+        return None;
+    }
+    let mut l = [[0.0f64; N]; N];
+    for i in 0..N {
+        for j in 0..=i {
+            let mut sum = a[i][j];
+            for k in 0..j {
+                sum -= l[i][k] * l[j][k];
+            }
+            if i == j {
+                if sum <= 1e-12 * scale {
+                    return None;
+                }
+                l[i][i] = sum.sqrt();
+            } else {
+                l[i][j] = sum / l[j][j];
+            }
+        }
+    }
+    // Invert L (lower triangular), then A⁻¹ = L⁻ᵀ L⁻¹.
+    let mut li = [[0.0f64; N]; N];
+    for i in 0..N {
+        li[i][i] = 1.0 / l[i][i];
+        for j in 0..i {
+            let mut sum = 0.0;
+            for k in j..i {
+                sum -= l[i][k] * li[k][j];
+            }
+            li[i][j] = sum / l[i][i];
+        }
+    }
+    let mut inv = [[0.0f64; N]; N];
+    for i in 0..N {
+        for j in 0..=i {
+            let mut sum = 0.0;
+            for k in i..N {
+                sum += li[k][i] * li[k][j];
+            }
+            inv[i][j] = sum;
+            inv[j][i] = sum;
+        }
+    }
+    Some(inv)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    #[allow(clippy::needless_range_loop)]
+    fn spd_inverse() {
+        let mut a = [[0.0; 6]; 6];
+        for (i, row) in a.iter_mut().enumerate() {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = 1.0 / (1.0 + (i as f64 - j as f64).abs()) + if i == j { 3.0 } else { 0.0 };
+            }
+        }
+        let inv = invert_spd6(&a).expect("spd");
+        for i in 0..6 {
+            for j in 0..6 {
+                let p: f64 = (0..6).map(|k| a[i][k] * inv[k][j]).sum();
+                assert!((p - if i == j { 1.0 } else { 0.0 }).abs() < 1e-12);
+            }
+        }
+        let zero = [[0.0; 6]; 6];
+        assert!(invert_spd6(&zero).is_none());
+    }
+}

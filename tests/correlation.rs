@@ -1,0 +1,558 @@
+//! Accuracy of the correlation engine on exactly rendered speckle images.
+//!
+//! Every image is rendered from the analytic speckle pattern of `shockdic::synthetic::speckle`
+//! (pixel-area integrals, never interpolated), so the true displacement of every point is known.
+
+use shockdic::correlation::{
+    correlate, correlate_sequence, CorrelationConfig, Field, Interpolation, PointStatus, Roi,
+};
+use shockdic::io::Frame;
+use shockdic::synthetic::speckle::{add_noise, SpeckleConfig, SpecklePattern};
+
+/// S-curve acceptance of the issue: B-spline systematic error peak below 0.003 px.
+const S_CURVE_PEAK_PX: f64 = 0.003;
+/// Bilinear must be clearly worse: at least this many times the B-spline peak.
+const BILINEAR_WORSE_FACTOR: f64 = 3.0;
+/// Random error must be within 15 % of the noise floor √(2σ²/Σg²) (issue acceptance).
+const NOISE_RATIO_TOL: f64 = 0.15;
+/// Affine field acceptance: < 0.01 px RMS.
+const AFFINE_RMS_PX: f64 = 0.01;
+/// Gradients of a 1 % strain field recovered to 1e-3 (a 21 px subset resolves ~1e-3 easily
+/// on noise-free images).
+const AFFINE_GRADIENT_TOL: f64 = 1e-3;
+/// Fraction of valid points required where the answer exists (issue: > 99 %).
+const MIN_VALID_FRACTION: f64 = 0.99;
+/// Noise-free translation accuracy after the initial guess + IC-GN (well below the S-curve
+/// bound plus convergence tolerance).
+const TRANSLATION_TOL_PX: f64 = 0.005;
+/// Clear points of the flagging test (σ_n = 1, subset 15: σ_u ≈ 0.01 px): within 5σ.
+const CLEAR_TOL_PX: f64 = 0.05;
+/// The box-filter model of a subset ignores the uneven gradient weighting inside each
+/// subset; 15 % (+ 0.003 px for the S-curve and edge effects) covers that scatter.
+const SINE_MODEL_REL_TOL: f64 = 0.15;
+
+fn pattern(w: usize, h: usize, seed: u64) -> SpecklePattern {
+    let cfg = SpeckleConfig {
+        seed,
+        ..SpeckleConfig::default()
+    };
+    SpecklePattern::new(w, h, &cfg).expect("pattern")
+}
+
+fn valid(field: &Field) -> impl Iterator<Item = &shockdic::correlation::FieldPoint> {
+    field.points.iter().filter(|p| p.status.is_valid())
+}
+
+/// Subset centres whose subsets stay `margin` px inside the frame's outer pixel centres.
+fn inset(w: usize, h: usize, subset: usize, margin: usize) -> Option<Roi> {
+    let m = subset / 2 + margin;
+    Some(Roi {
+        x0: m,
+        y0: m,
+        x1: w - 1 - m,
+        y1: h - 1 - m,
+    })
+}
+
+fn cfg(subset: usize, step: usize) -> CorrelationConfig {
+    CorrelationConfig {
+        subset_px: subset,
+        step_px: step,
+        ..CorrelationConfig::default()
+    }
+}
+
+/// Mean error of u over valid points, and the valid fraction.
+fn mean_u_error(field: &Field, u_true: f64) -> (f64, f64) {
+    let errs: Vec<f64> = valid(field).map(|p| p.u - u_true).collect();
+    let mean = errs.iter().sum::<f64>() / errs.len().max(1) as f64;
+    (mean, errs.len() as f64 / field.points.len() as f64)
+}
+
+#[test]
+fn s_curve_bspline_peak_below_3_millipixel_and_bilinear_worse() {
+    let (w, h) = (100, 100);
+    let pat = pattern(w, h, 11);
+    let reference = pat.render_translated(w, h, 0.0, 0.0);
+    let mut peak_b: f64 = 0.0;
+    let mut peak_l: f64 = 0.0;
+    let mut curve = Vec::new();
+    for k in 0..=10 {
+        let s = k as f64 / 10.0;
+        let def = pat.render_translated(w, h, s, 0.0);
+        let mut c = cfg(21, 6);
+        c.search_px = 4;
+        // Room for the 1 px shift beyond the 2 px border.
+        c.roi = inset(w, h, 21, 4);
+        let fb = correlate(&reference, &def, &c).expect("bspline");
+        c.interpolation = Interpolation::Bilinear;
+        let fl = correlate(&reference, &def, &c).expect("bilinear");
+        let (eb, vb) = mean_u_error(&fb, s);
+        let (el, vl) = mean_u_error(&fl, s);
+        assert!(
+            vb > MIN_VALID_FRACTION && vl > MIN_VALID_FRACTION,
+            "valid {vb} {vl} at {s}"
+        );
+        peak_b = peak_b.max(eb.abs());
+        peak_l = peak_l.max(el.abs());
+        curve.push((s, eb, el));
+    }
+    eprintln!("S-curve (shift, bspline error, bilinear error) px:");
+    for (s, eb, el) in &curve {
+        eprintln!("  {s:.1}  {eb:+.5}  {el:+.5}");
+    }
+    eprintln!("S-curve peak: bspline {peak_b:.5} px, bilinear {peak_l:.5} px");
+    assert!(
+        peak_b < S_CURVE_PEAK_PX,
+        "B-spline S-curve peak {peak_b} px"
+    );
+    assert!(
+        peak_l > BILINEAR_WORSE_FACTOR * peak_b,
+        "bilinear {peak_l} not clearly worse than B-spline {peak_b}"
+    );
+}
+
+/// Exact derivative images ∂D/∂x of the pixel-integrated pattern (central difference of two
+/// exact renderings shifted by ±h; error O(h²)).
+fn gradients(pat: &SpecklePattern, w: usize, h: usize) -> (Vec<f64>, Vec<f64>) {
+    let d = 0.01;
+    let xp = pat.render_translated(w, h, -d, 0.0);
+    let xm = pat.render_translated(w, h, d, 0.0);
+    let yp = pat.render_translated(w, h, 0.0, -d);
+    let ym = pat.render_translated(w, h, 0.0, d);
+    let gx = xp
+        .data
+        .iter()
+        .zip(&xm.data)
+        .map(|(a, b)| (*a as f64 - *b as f64) / (2.0 * d));
+    let gy = yp
+        .data
+        .iter()
+        .zip(&ym.data)
+        .map(|(a, b)| (*a as f64 - *b as f64) / (2.0 * d));
+    (gx.collect(), gy.collect())
+}
+
+#[test]
+fn random_error_matches_the_noise_floor() {
+    let (w, h) = (128, 128);
+    let sigma_n = 2.0;
+    let pat = pattern(w, h, 21);
+    let clean_ref = pat.render_translated(w, h, 0.0, 0.0);
+    let clean_def = pat.render_translated(w, h, 1.0, 0.0);
+    let (gx, gy) = gradients(&pat, w, h);
+    let realisations = 6;
+    let mut report = Vec::new();
+    for subset in [11usize, 17, 21, 31] {
+        let mut c = cfg(subset, 7);
+        c.search_px = 4;
+        c.noise_sigma = Some(sigma_n);
+        c.roi = inset(w, h, subset, 4);
+        // Keep every point: dropping the worst matches would bias the measured scatter low.
+        c.min_cc = 0.0;
+        c.min_texture_snr = 0.0;
+        let mut sum_e2 = 0.0;
+        let mut sum_p2 = 0.0;
+        let mut sum_a2 = 0.0;
+        let mut count = 0usize;
+        for r in 0..realisations {
+            let mut a = clean_ref.clone();
+            let mut b = clean_def.clone();
+            add_noise(&mut a, sigma_n, 1000 + r);
+            add_noise(&mut b, sigma_n, 2000 + r);
+            let f = correlate(&a, &b, &c).expect("correlate");
+            let (_, vf) = mean_u_error(&f, 1.0);
+            for p in f.points.iter().filter(|p| !p.status.is_valid()) {
+                eprintln!(
+                    "  subset {subset}: {} at ({}, {}) cc {:.3}",
+                    p.status, p.x, p.y, p.cc
+                );
+            }
+            assert!(vf > MIN_VALID_FRACTION, "subset {subset}: valid {vf}");
+            for p in valid(&f) {
+                let half = (subset / 2) as isize;
+                let (cx, cy) = (p.x as isize, p.y as isize);
+                let (mut sx, mut sy) = (0.0, 0.0);
+                let mut hm = nalgebra::Matrix6::<f64>::zeros();
+                for j in -half..=half {
+                    for i in -half..=half {
+                        let k = (cy + j) as usize * w + (cx + i) as usize;
+                        sx += gx[k] * gx[k];
+                        sy += gy[k] * gy[k];
+                        let (a, b) = (i as f64, j as f64);
+                        let jv = nalgebra::Vector6::new(
+                            gx[k],
+                            gx[k] * a,
+                            gx[k] * b,
+                            gy[k],
+                            gy[k] * a,
+                            gy[k] * b,
+                        );
+                        hm += jv * jv.transpose();
+                    }
+                }
+                let hi = hm.try_inverse().expect("textured subset");
+                let s2 = 2.0 * sigma_n * sigma_n;
+                sum_e2 += (p.u - 1.0).powi(2) + p.v.powi(2);
+                sum_p2 += s2 / sx + s2 / sy;
+                sum_a2 += s2 * (hi[(0, 0)] + hi[(3, 3)]);
+                count += 2;
+            }
+        }
+        let measured = (sum_e2 / count as f64).sqrt();
+        let predicted = (sum_p2 / count as f64).sqrt();
+        let predicted_affine = (sum_a2 / count as f64).sqrt();
+        report.push((subset, measured, predicted, predicted_affine));
+    }
+    eprintln!(
+        "random error (subset, measured px, √(2σ²/Σg²) px, ratio, affine √(2σ²(H⁻¹)₀₀) px, ratio):"
+    );
+    for (s, m, p, a) in &report {
+        eprintln!(
+            "  {s:2}  {m:.5}  {p:.5}  {:.3}  {a:.5}  {:.3}",
+            m / p,
+            m / a
+        );
+    }
+    for (s, m, _, a) in report {
+        assert!(
+            (m / a - 1.0).abs() < NOISE_RATIO_TOL,
+            "subset {s}: measured {m} vs predicted {a}"
+        );
+    }
+}
+
+#[test]
+fn affine_field_is_recovered() {
+    let (w, h) = (120, 120);
+    let pat = pattern(w, h, 31);
+    let reference = pat.render_translated(w, h, 0.0, 0.0);
+    // F = R(0.5°) · diag(1.01, 0.99) about the image centre.
+    let th = 0.5f64.to_radians();
+    let (c, s) = (th.cos(), th.sin());
+    let f = [[c * 1.01, -s * 0.99], [s * 1.01, c * 0.99]];
+    let det = f[0][0] * f[1][1] - f[0][1] * f[1][0];
+    let fi = [
+        [f[1][1] / det, -f[0][1] / det],
+        [-f[1][0] / det, f[0][0] / det],
+    ];
+    let (xc, yc) = (59.5, 59.5);
+    let def = pat.render_mapped(w, h, 5, |x, y| {
+        let (dx, dy) = (x - xc, y - yc);
+        (
+            xc + fi[0][0] * dx + fi[0][1] * dy,
+            yc + fi[1][0] * dx + fi[1][1] * dy,
+        )
+    });
+    let mut cf = cfg(21, 4);
+    cf.search_px = 4;
+    let field = correlate(&reference, &def, &cf).expect("correlate");
+    let mut e2 = 0.0;
+    let mut n = 0usize;
+    let mut inside = 0usize;
+    for p in &field.points {
+        let (dx, dy) = (p.x - xc, p.y - yc);
+        let ut = (f[0][0] - 1.0) * dx + f[0][1] * dy;
+        let vt = f[1][0] * dx + (f[1][1] - 1.0) * dy;
+        // Only points whose deformed subset stays in the frame can be valid.
+        let (xd, yd) = (p.x + ut, p.y + vt);
+        if xd < 14.0 || yd < 14.0 || xd > (w - 15) as f64 || yd > (h - 15) as f64 {
+            continue;
+        }
+        inside += 1;
+        if !p.status.is_valid() {
+            continue;
+        }
+        e2 += (p.u - ut).powi(2) + (p.v - vt).powi(2);
+        n += 1;
+        assert!(
+            (p.du_dx - (f[0][0] - 1.0)).abs() < AFFINE_GRADIENT_TOL,
+            "du_dx {}",
+            p.du_dx
+        );
+        assert!(
+            (p.du_dy - f[0][1]).abs() < AFFINE_GRADIENT_TOL,
+            "du_dy {}",
+            p.du_dy
+        );
+        assert!(
+            (p.dv_dx - f[1][0]).abs() < AFFINE_GRADIENT_TOL,
+            "dv_dx {}",
+            p.dv_dx
+        );
+        assert!(
+            (p.dv_dy - (f[1][1] - 1.0)).abs() < AFFINE_GRADIENT_TOL,
+            "dv_dy {}",
+            p.dv_dy
+        );
+    }
+    let rms = (e2 / n as f64).sqrt();
+    eprintln!("affine: RMS error {rms:.5} px over {n} of {inside} points");
+    assert!(
+        n as f64 > MIN_VALID_FRACTION * inside as f64,
+        "{n} of {inside} valid"
+    );
+    assert!(rms < AFFINE_RMS_PX, "RMS {rms}");
+}
+
+#[test]
+fn large_translation_is_found_by_the_initial_guess() {
+    let (w, h) = (150, 110);
+    let pat = pattern(w, h, 41);
+    let (ut, vt) = (15.37, -4.61);
+    let reference = pat.render_translated(w, h, 0.0, 0.0);
+    let def = pat.render_translated(w, h, ut, vt);
+    let mut c = cfg(21, 2);
+    // Centres whose deformed subset stays inside the frame.
+    // (the default 2 px border included).
+    c.roi = Some(Roi {
+        x0: 12,
+        y0: 17,
+        x1: w - 13 - 16,
+        y1: h - 13,
+    });
+    let field = correlate(&reference, &def, &c).expect("correlate");
+    let frac = field.valid_count() as f64 / field.points.len() as f64;
+    let max_err = valid(&field)
+        .map(|p| (p.u - ut).abs().max((p.v - vt).abs()))
+        .fold(0.0, f64::max);
+    eprintln!(
+        "15 px translation: {:.2} % valid, max error {max_err:.5} px, {:.2} iterations/point",
+        100.0 * frac,
+        field.mean_iterations()
+    );
+    assert!(frac > MIN_VALID_FRACTION, "valid fraction {frac}");
+    assert!(max_err < TRANSLATION_TOL_PX, "max error {max_err}");
+}
+
+#[test]
+fn sinusoidal_field_spatial_resolution() {
+    let (w, h) = (160, 80);
+    let amp = 0.3;
+    let subset = 21usize;
+    let pat = pattern(w, h, 51);
+    let reference = pat.render_translated(w, h, 0.0, 0.0);
+    let mut report = Vec::new();
+    for period in [10.0f64, 20.0, 40.0, 80.0] {
+        let k = 2.0 * std::f64::consts::PI / period;
+        // Inverse of x = X + A sin(kX) by fixed-point iteration (contraction: A·k < 1).
+        let def = pat.render_mapped(w, h, 5, |x, y| {
+            let mut xr = x;
+            for _ in 0..60 {
+                xr = x - amp * (k * xr).sin();
+            }
+            (xr, y)
+        });
+        let mut c = cfg(subset, 3);
+        c.search_px = 4;
+        c.min_cc = 0.5;
+        c.roi = inset(w, h, subset, 4);
+        let field = correlate(&reference, &def, &c).expect("correlate");
+        let mut e2 = 0.0;
+        let mut n = 0usize;
+        for p in valid(&field) {
+            e2 += (p.u - amp * (k * p.x).sin()).powi(2) + p.v.powi(2);
+            n += 1;
+        }
+        let rms = (e2 / n.max(1) as f64).sqrt();
+        // An affine subset reports the subset mean of u: a box filter of 21 px, response
+        // H(k) = (1/21) Σ cos(k t), so the RMS error is A |1 − H(k)| / √2.
+        let hk: f64 = (-(subset as i32 / 2)..=(subset as i32 / 2))
+            .map(|t| (k * t as f64).cos())
+            .sum::<f64>()
+            / subset as f64;
+        let pred = amp * (1.0 - hk).abs() / 2f64.sqrt();
+        let frac = n as f64 / field.points.len() as f64;
+        report.push((period, rms, pred, frac));
+    }
+    eprintln!("sinusoid A = {amp} px, subset {subset}: (period px, RMS error px, box-filter prediction px, valid %)");
+    for (p, r, pr, f) in &report {
+        eprintln!("  {p:4.0}  {r:.5}  {pr:.5}  {:.1}", 100.0 * f);
+    }
+    // Every period is resolved as the box-filter model says (including the side lobe that
+    // makes P = 10 px slightly better than P = 20 px).
+    for (p, r, pr, f) in &report {
+        assert!(*f > MIN_VALID_FRACTION, "period {p}: valid {f}");
+        assert!(
+            (r - pr).abs() < SINE_MODEL_REL_TOL * pr + 0.003,
+            "period {p}: RMS {r} vs box filter {pr}"
+        );
+    }
+}
+
+#[test]
+fn low_texture_and_decorrelated_regions_are_flagged() {
+    let (w, h) = (160, 100);
+    let pat = pattern(w, h, 61);
+    let other = pattern(w, h, 62);
+    let (ut, vt) = (0.4, 0.2);
+    let mut reference = pat.render_translated(w, h, 0.0, 0.0);
+    let mut def = pat.render_translated(w, h, ut, vt);
+    let fresh = other.render_translated(w, h, 0.0, 0.0);
+    // A flat 40×40 patch in both frames (x 10..50, y 30..70) …
+    for img in [&mut reference, &mut def] {
+        for y in 30..70 {
+            for x in 10..50 {
+                img.data[y * w + x] = 60.0;
+            }
+        }
+    }
+    // … and a 40×40 region of the deformed frame that shows an unrelated pattern (x 100..140).
+    for y in 30..70 {
+        for x in 100..140 {
+            def.data[y * w + x] = fresh.data[y * w + x];
+        }
+    }
+    add_noise(&mut reference, 1.0, 7);
+    add_noise(&mut def, 1.0, 8);
+    let subset = 15usize;
+    let field = correlate(&reference, &def, &cfg(subset, 2)).expect("correlate");
+    let hs = subset / 2;
+    let within = |p: &shockdic::correlation::FieldPoint, x0: usize, x1: usize| {
+        let (x, y) = (p.x as usize, p.y as usize);
+        x >= x0 + hs && x + hs < x1 && y >= 30 + hs && y + hs < 70
+    };
+    let clear = |p: &shockdic::correlation::FieldPoint| {
+        let (x, y) = (p.x as usize, p.y as usize);
+        // Two more pixels for the interpolation kernel's reach.
+        let m = hs + 2;
+        let far = |a: usize, b: usize| x + m < a || x >= b + m;
+        (far(10, 50) && far(100, 140)) || y + m < 30 || y >= 70 + m
+    };
+    let mut flat = (0, 0);
+    let mut decor = (0, 0);
+    let mut good = (0, 0);
+    for p in &field.points {
+        if within(p, 10, 50) {
+            flat.0 += 1;
+            assert!(
+                !p.status.is_valid(),
+                "flat patch point ({}, {}) valid",
+                p.x,
+                p.y
+            );
+            if p.status == PointStatus::LowTexture {
+                flat.1 += 1;
+            }
+        } else if within(p, 100, 140) {
+            decor.0 += 1;
+            assert!(
+                !p.status.is_valid(),
+                "decorrelated point ({}, {}) valid",
+                p.x,
+                p.y
+            );
+            if p.status == PointStatus::LowCorrelation {
+                decor.1 += 1;
+            }
+        } else if clear(p) {
+            good.0 += 1;
+            if p.status.is_valid()
+                && (p.u - ut).abs() < CLEAR_TOL_PX
+                && (p.v - vt).abs() < CLEAR_TOL_PX
+            {
+                good.1 += 1;
+            }
+        }
+    }
+    eprintln!(
+        "flat: {}/{} low_texture; decorrelated: {}/{} low_correlation; clear: {}/{} valid",
+        flat.1, flat.0, decor.1, decor.0, good.1, good.0
+    );
+    for p in field
+        .points
+        .iter()
+        .filter(|p| clear(p) && !p.status.is_valid())
+    {
+        eprintln!("  clear but {} at ({}, {}) cc {}", p.status, p.x, p.y, p.cc);
+    }
+    assert!(
+        flat.0 > 0 && flat.1 == flat.0,
+        "every flat-patch point must be low_texture"
+    );
+    assert!(decor.0 > 0);
+    assert!(good.1 as f64 > MIN_VALID_FRACTION * good.0 as f64);
+}
+
+#[test]
+fn parallel_equals_serial_bitwise() {
+    let (w, h) = (130, 100);
+    let pat = pattern(w, h, 71);
+    let mut reference = pat.render_translated(w, h, 0.0, 0.0);
+    let mut def = pat.render_mapped(w, h, 3, |x, y| (x - 2.3 - 0.004 * x, y + 0.7 + 0.002 * x));
+    add_noise(&mut reference, 1.5, 1);
+    add_noise(&mut def, 1.5, 2);
+    let mut c = cfg(17, 1);
+    c.tile_px = 32;
+    c.threads = 1;
+    let serial = correlate(&reference, &def, &c).expect("serial");
+    c.threads = 2;
+    let parallel = correlate(&reference, &def, &c).expect("parallel");
+    assert_eq!(serial.points.len(), parallel.points.len());
+    assert!(serial.valid_count() as f64 > 0.95 * serial.points.len() as f64);
+    let bits = |p: &shockdic::correlation::FieldPoint| {
+        [
+            p.u,
+            p.v,
+            p.du_dx,
+            p.du_dy,
+            p.dv_dx,
+            p.dv_dy,
+            p.cc,
+            p.sigma_u_px,
+            p.sigma_v_px,
+        ]
+        .map(f64::to_bits)
+    };
+    for (a, b) in serial.points.iter().zip(&parallel.points) {
+        assert_eq!(bits(a), bits(b), "at ({}, {})", a.x, a.y);
+        assert_eq!((a.status, a.iterations), (b.status, b.iterations));
+    }
+}
+
+#[test]
+fn sequence_is_seeded_from_the_previous_frame() {
+    let (w, h) = (110, 90);
+    let pat = pattern(w, h, 81);
+    let reference = pat.render_translated(w, h, 0.0, 0.0);
+    let shifts = [(3.3, 1.1), (6.6, 2.2), (9.9, 3.3)];
+    let frames: Vec<Frame> = shifts
+        .iter()
+        .map(|&(u, v)| pat.render_translated(w, h, u, v))
+        .collect();
+    let mut c = cfg(21, 4);
+    c.roi = Some(Roi {
+        x0: 12,
+        y0: 12,
+        x1: w - 13 - 10,
+        y1: h - 13 - 4,
+    });
+    let fields = correlate_sequence(&reference, &frames, &c).expect("sequence");
+    assert_eq!(fields.len(), 3);
+    for (f, &(u, v)) in fields.iter().zip(&shifts) {
+        assert!(f.valid_count() as f64 > MIN_VALID_FRACTION * f.points.len() as f64);
+        for p in valid(f) {
+            assert!((p.u - u).abs() < TRANSLATION_TOL_PX && (p.v - v).abs() < TRANSLATION_TOL_PX);
+        }
+    }
+}
+
+#[test]
+fn bad_input_is_an_error_not_a_panic() {
+    let a = Frame::zeros(50, 50, 8);
+    let b = Frame::zeros(40, 50, 8);
+    assert!(correlate(&a, &b, &cfg(21, 1)).is_err());
+    assert!(correlate(&a, &a, &cfg(20, 1)).is_err());
+    assert!(correlate(&a, &a, &cfg(21, 0)).is_err());
+    let mut c = cfg(21, 1);
+    c.roi = Some(Roi {
+        x0: 0,
+        y0: 0,
+        x1: 60,
+        y1: 10,
+    });
+    assert!(correlate(&a, &a, &c).is_err());
+    c.roi = None;
+    c.mask = Some(vec![true; 10]);
+    assert!(correlate(&a, &a, &c).is_err());
+}

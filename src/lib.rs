@@ -35,5 +35,7 @@
 
 pub mod error;
 pub mod io;
+pub mod kinematics;
+pub mod metrics;
 
 pub use error::{Error, Result};

@@ -1,12 +1,23 @@
 //! The `shockdic` command line: clap derive → validated options → one library call.
+//! Every error is reported with its causes and exits with code 2.
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 
+use shockdic::io::{write_csv, Table};
+use shockdic::kinematics::{smooth_into, Smoothing, SplineConfig, SplineWorkspace};
+use shockdic::metrics::fit::{fit_experiments, Experiment, FitReport, LineFit};
+use shockdic::metrics::{analyze, MetricsConfig, ShockMetrics};
+
 #[derive(Parser)]
-#[command(name = "shockdic", version, about = "Stereo DIC and shock metrics for plate-impact experiments")]
+#[command(
+    name = "shockdic",
+    version,
+    about = "Stereo DIC and shock metrics for plate-impact experiments"
+)]
 struct Cli {
-    /// Silence progress bars and timing lines.
+    /// Silence progress bars, timing lines and notes on stderr.
     #[arg(long, global = true)]
     quiet: bool,
     #[command(subcommand)]
@@ -14,11 +25,268 @@ struct Cli {
 }
 
 #[derive(Subcommand)]
-enum Command {}
+enum Command {
+    /// Smooth a record value(t) with a cubic smoothing spline and differentiate it.
+    ///
+    /// IN has columns `t` (s) and `value`; OUT gets `t,value,rate`.
+    Spline {
+        /// Input CSV with columns t, value.
+        input: PathBuf,
+        /// Output CSV (t,value,rate).
+        #[arg(short, long)]
+        output: PathBuf,
+        /// Fixed smoothing parameter λ (units value²·s³); default: chosen by GCV.
+        #[arg(long, conflicts_with = "sigma")]
+        lambda: Option<f64>,
+        /// Known noise standard deviation of `value` (its units); λ by unbiased risk.
+        #[arg(long)]
+        sigma: Option<f64>,
+    },
+    /// Shock metrics of one free-surface velocity profile (columns t, ufs).
+    Metrics {
+        /// Profile CSV with columns t (s) and ufs (m/s).
+        profile: PathBuf,
+        /// Sample thickness h, m.
+        #[arg(long)]
+        thickness: f64,
+        /// Initial density ρ0, kg/m³.
+        #[arg(long)]
+        rho0: f64,
+        /// Bulk sound speed C0 of the sample's Hugoniot, m/s (Bland, viscosity).
+        #[arg(long)]
+        c0: Option<f64>,
+        /// Slope S of the sample's Hugoniot (Bland, viscosity).
+        #[arg(long)]
+        s: Option<f64>,
+        /// Flyer–target contact time, s.
+        #[arg(long, default_value_t = 0.0)]
+        contact_time: f64,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+    /// Us–up and power-law fits across several experiments.
+    Fit {
+        /// CSV with columns name, up_mps, shock_velocity_mps, stress_pa, rise_time_s,
+        /// strain_rate_per_s (may be empty).
+        experiments: PathBuf,
+        /// Print one JSON object instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+}
 
 fn run(cli: Cli) -> anyhow::Result<()> {
-    let _ = cli.quiet;
-    match cli.command {}
+    let quiet = cli.quiet;
+    match cli.command {
+        Command::Spline {
+            input,
+            output,
+            lambda,
+            sigma,
+        } => spline(&input, &output, lambda, sigma, quiet),
+        Command::Metrics {
+            profile,
+            thickness,
+            rho0,
+            c0,
+            s,
+            contact_time,
+            json,
+        } => {
+            let table = Table::read(&profile)?;
+            let t = table.column_f64("t")?;
+            let ufs = table.column_f64("ufs")?;
+            let cfg = MetricsConfig {
+                c0_mps: c0,
+                s,
+                contact_time_s: contact_time,
+                ..MetricsConfig::new(thickness, rho0)
+            };
+            let m = analyze(&t, &ufs, &cfg).map_err(|e| e.in_file(&profile))?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&m)?);
+            } else {
+                print!("{}", metrics_table(&m));
+            }
+            Ok(())
+        }
+        Command::Fit { experiments, json } => {
+            let table = Table::read(&experiments)?;
+            let names = table.column_str("name")?;
+            let up = table.column_f64("up_mps")?;
+            let us = table.column_f64("shock_velocity_mps")?;
+            let sigma = table.column_f64("stress_pa")?;
+            let rise = table.column_f64("rise_time_s")?;
+            let rate = table.column_opt_f64("strain_rate_per_s")?;
+            let list: Vec<Experiment> = (0..table.len())
+                .map(|i| Experiment {
+                    name: names[i].to_owned(),
+                    up_mps: up[i],
+                    shock_velocity_mps: us[i],
+                    stress_pa: sigma[i],
+                    rise_time_s: rise[i],
+                    strain_rate_per_s: rate[i],
+                })
+                .collect();
+            let report = fit_experiments(&list).map_err(|e| e.in_file(&experiments))?;
+            if json {
+                println!("{}", serde_json::to_string_pretty(&report)?);
+            } else {
+                print!("{}", fit_table(&report));
+            }
+            Ok(())
+        }
+    }
+}
+
+fn spline(
+    input: &Path,
+    output: &Path,
+    lambda: Option<f64>,
+    sigma: Option<f64>,
+    quiet: bool,
+) -> anyhow::Result<()> {
+    let table = Table::read(input)?;
+    let t = table.column_f64("t")?;
+    let y = table.column_f64("value")?;
+    let smoothing = match (lambda, sigma) {
+        (Some(l), _) => Smoothing::Fixed(l),
+        (None, Some(s)) => Smoothing::NoiseSigma(s),
+        (None, None) => Smoothing::Gcv,
+    };
+    let cfg = SplineConfig {
+        smoothing,
+        ..SplineConfig::default()
+    };
+    let mut ws = SplineWorkspace::new();
+    let (mut value, mut rate) = (vec![0.0; t.len()], vec![0.0; t.len()]);
+    let info = smooth_into(&t, &y, None, &cfg, &mut ws, &mut value, &mut rate)
+        .map_err(|e| e.in_file(input))?;
+    write_csv(output, &["t", "value", "rate"], &[&t, &value, &rate])?;
+    if !quiet {
+        eprintln!(
+            "spline: n = {}, lambda = {:.6e}, edf = {:.3}, rss = {:.6e}{}",
+            t.len(),
+            info.lambda,
+            info.edf,
+            info.rss,
+            if info.at_bound {
+                " (note: the criterion's optimum is at the end of the scanned range)"
+            } else {
+                ""
+            }
+        );
+    }
+    Ok(())
+}
+
+fn opt(v: Option<f64>, scale: f64, prec: usize) -> String {
+    v.map_or("—".to_owned(), |x| format!("{:.*}", prec, x * scale))
+}
+
+fn metrics_table(m: &ShockMetrics) -> String {
+    let p = &m.plateau;
+    let mut s = String::new();
+    let mut row = |k: &str, v: String, u: &str| s.push_str(&format!("{k:<28} {v:>14} {u}\n"));
+    row(
+        "Hugoniot free-surface vel.",
+        format!("{:.1}", m.hugoniot_ufs_mps),
+        "m/s",
+    );
+    row(
+        "  plateau",
+        format!("{:.3}–{:.3}", p.start_s * 1e6, p.end_s * 1e6),
+        &format!("µs ({} samples, spread {:.1} m/s)", p.samples, p.spread_mps),
+    );
+    row(
+        "arrival time (10%)",
+        format!(
+            "{:.1} ± {:.1}",
+            m.arrival_time_s * 1e9,
+            m.arrival_time_se_s * 1e9
+        ),
+        "ns",
+    );
+    row(
+        "rise time (10–90%)",
+        format!("{:.1} ± {:.1}", m.rise_time_s * 1e9, m.rise_time_se_s * 1e9),
+        "ns",
+    );
+    row("particle velocity up", format!("{:.1}", m.up_mps), "m/s");
+    row(
+        "shock velocity Us",
+        format!(
+            "{:.1} ± {:.1}",
+            m.shock_velocity_mps, m.shock_velocity_se_mps
+        ),
+        "m/s",
+    );
+    row("stress", format!("{:.4}", m.stress_pa / 1e9), "GPa");
+    row("strain", format!("{:.4}", m.strain), "");
+    row("strain rate", format!("{:.4e}", m.strain_rate_per_s), "1/s");
+    row(
+        "shock width Us·Δt",
+        format!("{:.1}", m.shock_width_m * 1e6),
+        "µm",
+    );
+    row(
+        "shock viscosity",
+        opt(m.shock_viscosity_pa_s, 1.0, 1),
+        "Pa·s",
+    );
+    row(
+        "Bland minimum thickness",
+        opt(m.bland_min_thickness_m, 1e3, 3),
+        "mm",
+    );
+    row(
+        "thick enough (h ≥ Δh)",
+        m.thick_enough
+            .map_or("—".into(), |b| if b { "yes".into() } else { "no".into() }),
+        &format!("(h = {:.3} mm)", m.thickness_m * 1e3),
+    );
+    row(
+        "baseline noise",
+        format!("{:.2}", m.baseline_noise_mps),
+        "m/s",
+    );
+    s
+}
+
+fn fit_table(r: &FitReport) -> String {
+    let line = |name: &str, f: &LineFit| {
+        format!(
+            "{name:<44} a = {:.4} ± {}   b = {:.4} ± {}   R² = {:.4}\n",
+            f.a,
+            opt(f.a_se, 1.0, 4),
+            f.b,
+            opt(f.b_se, 1.0, 4),
+            f.r_squared
+        )
+    };
+    let mut s = format!(
+        "{:<44} C0 = {:.1} ± {} m/s   S = {:.4} ± {}   R² = {:.4}\n",
+        "Us = C0 + S·up",
+        r.us_up.c0,
+        opt(r.us_up.c0_se, 1.0, 1),
+        r.us_up.s,
+        opt(r.us_up.s_se, 1.0, 4),
+        r.us_up.r_squared
+    );
+    s += &line("log10 Δt[ns] = a + b·log10 σ[GPa]", &r.rise_time_vs_stress);
+    s += &line(
+        "log10 σ[GPa] = a + b·log10 ε̇[1/s]",
+        &r.stress_vs_strain_rate,
+    );
+    s += &format!(
+        "{:<44} {:.3} ± {}   ({} experiments)\n",
+        "strain-rate exponent 1/b (ε̇ ∝ σ^(1/b))",
+        r.strain_rate_exponent,
+        opt(r.strain_rate_exponent_se, 1.0, 3),
+        r.experiments
+    );
+    s
 }
 
 fn main() -> ExitCode {

@@ -4,3 +4,6 @@
 mod frame;
 
 pub use frame::Frame;
+pub mod table;
+
+pub use table::{write_csv, Table};

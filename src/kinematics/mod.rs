@@ -1,0 +1,11 @@
+//! Kinematics: smooth displacement records in time and differentiate them to velocities.
+//!
+//! The study (section 2.4) fitted a smoothing spline to each displacement-vs-time record
+//! and differentiated it to obtain velocities; [`spline`] does that with Reinsch's banded
+//! O(n) algorithm and a smoothing parameter chosen by generalised cross-validation.
+
+pub mod spline;
+
+pub use spline::{
+    smooth, smooth_into, Smoothing, SplineConfig, SplineFit, SplineInfo, SplineWorkspace,
+};

@@ -1,0 +1,690 @@
+//! Cubic smoothing splines in time, with the smoothing parameter chosen by generalised
+//! cross-validation, by the noise level, or fixed.
+//!
+//! For samples `(t_i, y_i)` with weights `w_i`, the smoothing spline `g` minimises
+//!
+//! ```text
+//! Σ w_i (y_i − g(t_i))² + λ ∫ g''(t)² dt
+//! ```
+//!
+//! over all twice-differentiable functions; the minimiser is a natural cubic spline with
+//! knots at the samples. `λ` is in the units of `y²·s³` (with `t` in seconds and unit
+//! weights): the same `lam` as scipy's `make_smoothing_spline` and R's `smooth.spline`
+//! before their own rescaling.
+//!
+//! ## Algorithm
+//! Reinsch's formulation (C. H. Reinsch, *Smoothing by spline functions*, Numer. Math. 10,
+//! 177–183, 1967), in the notation of Green & Silverman (*Nonparametric Regression and
+//! Generalized Linear Models*, 1994, §2.3): with the tridiagonal `Q` (n × n−2) and `R`
+//! (n−2 × n−2) of the knot spacings, the second derivatives `γ` at the interior knots
+//! solve the pentadiagonal, symmetric positive-definite system
+//!
+//! ```text
+//! (R + λ Qᵀ W⁻¹ Q) γ = Qᵀ y,        g = y − λ W⁻¹ Q γ,
+//! ```
+//!
+//! factorised by a banded LDLᵀ in O(n). The trace of the hat matrix needed by GCV,
+//! `tr A = n − λ tr(B⁻¹ Qᵀ W⁻¹ Q)`, needs only the central five bands of `B⁻¹`, which the
+//! recursion of Hutchinson & de Hoog (*Smoothing noisy data with spline functions*,
+//! Numer. Math. 47, 99–106, 1985) gives from the same factors in O(n).
+//!
+//! ## Choosing λ
+//! - [`Smoothing::Gcv`] (default): minimise the generalised cross-validation score
+//!   `V(λ) = n·Σ w_i r_i² / (n − tr A)²` (Craven & Wahba, *Smoothing noisy data with spline
+//!   functions*, Numer. Math. 31, 377–403, 1979).
+//! - [`Smoothing::NoiseSigma`]: the noise standard deviation σ is known; minimise the
+//!   unbiased risk estimate `U(λ) = Σ w_i r_i²/n − σ² + 2σ² tr A / n` (Craven & Wahba 1979,
+//!   Mallows' C_L), which uses σ without the over-smoothing of Reinsch's discrepancy rule.
+//! - [`Smoothing::Fixed`]: a given λ.
+//!
+//! The criterion is scanned on a logarithmic grid covering everything from interpolation to
+//! the least-squares line, then refined by golden-section search; [`SplineInfo`] reports the
+//! choice and whether it sits at the end of the range.
+//!
+//! Internally time is mapped to `x = (t − t_0)/T` with `T = t_{n−1} − t_0`, so the numbers are
+//! well scaled whatever the time unit; λ is converted back (`λ_t = λ_x T³`).
+
+use crate::error::{Error, Result};
+
+/// How the smoothing parameter is chosen.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Smoothing {
+    /// Minimise generalised cross-validation (Craven & Wahba 1979).
+    Gcv,
+    /// Use this λ (units of `y²·s³` with unit weights; see the module docs).
+    Fixed(f64),
+    /// The noise standard deviation of `y` (in `y`'s units) is known: minimise the unbiased
+    /// risk estimate.
+    NoiseSigma(f64),
+}
+
+/// Configuration of [`smooth`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct SplineConfig {
+    /// How λ is chosen.
+    pub smoothing: Smoothing,
+    /// Grid points per decade of λ in the scan before the golden-section refinement.
+    pub grid_per_decade: usize,
+    /// Relative tolerance in log10 λ at which the golden-section refinement stops.
+    pub log10_tolerance: f64,
+}
+
+impl Default for SplineConfig {
+    fn default() -> Self {
+        SplineConfig {
+            smoothing: Smoothing::Gcv,
+            grid_per_decade: 3,
+            log10_tolerance: 1e-3,
+        }
+    }
+}
+
+impl SplineConfig {
+    /// Check the configuration.
+    pub fn validate(&self) -> Result<()> {
+        match self.smoothing {
+            Smoothing::Fixed(l) if !(l.is_finite() && l >= 0.0) => {
+                return Err(Error::invalid(
+                    "smoothing parameter",
+                    format!("lambda must be finite and ≥ 0, got {l}"),
+                ))
+            }
+            Smoothing::NoiseSigma(s) if !(s.is_finite() && s > 0.0) => {
+                return Err(Error::invalid(
+                    "noise sigma",
+                    format!("sigma must be finite and > 0, got {s}"),
+                ))
+            }
+            _ => {}
+        }
+        if self.grid_per_decade == 0 {
+            return Err(Error::invalid("grid_per_decade", "must be at least 1"));
+        }
+        if !(self.log10_tolerance > 0.0 && self.log10_tolerance < 1.0) {
+            return Err(Error::invalid("log10_tolerance", "must be in (0, 1)"));
+        }
+        Ok(())
+    }
+}
+
+/// What the fit did: the chosen λ and its diagnostics.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize)]
+pub struct SplineInfo {
+    /// The smoothing parameter used, in the time units of the input (`y²·s³` for seconds).
+    pub lambda: f64,
+    /// Equivalent degrees of freedom `tr A` (2 = straight line, n = interpolation).
+    pub edf: f64,
+    /// Weighted residual sum of squares `Σ w_i r_i²` (weights normalised to mean 1).
+    pub rss: f64,
+    /// Value of the criterion that was minimised (GCV or UBRE; NaN for a fixed λ).
+    pub criterion: f64,
+    /// True when the optimum of the criterion lies at an end of the scanned range
+    /// (at the interpolating end this means the data look noise-free; at the other end, a
+    /// straight line fits as well as anything).
+    pub at_bound: bool,
+    /// Number of factorisations done.
+    pub evaluations: usize,
+}
+
+/// Buffers reused between fits, so that smoothing thousands of records allocates nothing
+/// per record once the workspace has grown to the record length.
+#[derive(Debug, Default, Clone)]
+pub struct SplineWorkspace {
+    x: Vec<f64>,
+    h: Vec<f64>,
+    w: Vec<f64>,
+    qa: Vec<f64>,
+    qb: Vec<f64>,
+    qc: Vec<f64>,
+    r0: Vec<f64>,
+    r1: Vec<f64>,
+    m0: Vec<f64>,
+    m1: Vec<f64>,
+    m2: Vec<f64>,
+    qty: Vec<f64>,
+    d: Vec<f64>,
+    l1: Vec<f64>,
+    l2: Vec<f64>,
+    u: Vec<f64>,
+    gamma: Vec<f64>,
+    g: Vec<f64>,
+}
+
+impl SplineWorkspace {
+    /// An empty workspace.
+    pub fn new() -> Self {
+        Self::default()
+    }
+}
+
+/// A fitted smoothing spline: values and second derivatives at the knots, which define the
+/// natural cubic spline completely.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SplineFit {
+    /// Knot times (the input times).
+    pub t: Vec<f64>,
+    /// Smoothed values at the knots.
+    pub value: Vec<f64>,
+    /// Second derivative with respect to `t` at the knots (zero at both ends).
+    pub second: Vec<f64>,
+    /// Diagnostics of the fit.
+    pub info: SplineInfo,
+}
+
+/// Smooth `y(t)` and return the spline (allocating convenience wrapper around
+/// [`smooth_into`]).
+pub fn smooth(
+    t: &[f64],
+    y: &[f64],
+    weights: Option<&[f64]>,
+    cfg: &SplineConfig,
+) -> Result<SplineFit> {
+    let n = t.len();
+    let mut ws = SplineWorkspace::new();
+    let mut value = vec![0.0; n];
+    let mut rate = vec![0.0; n];
+    let info = smooth_into(t, y, weights, cfg, &mut ws, &mut value, &mut rate)?;
+    let tscale = t[n - 1] - t[0];
+    let mut second = vec![0.0; n];
+    for (s, gm) in second[1..n - 1].iter_mut().zip(&ws.gamma) {
+        *s = gm / (tscale * tscale);
+    }
+    Ok(SplineFit {
+        t: t.to_vec(),
+        value,
+        second,
+        info,
+    })
+}
+
+/// Smooth `y(t)` into caller-provided buffers: the smoothed value and its first time
+/// derivative (analytic, from the cubic pieces) at every input time.
+///
+/// `weights` (optional, all > 0) are relative inverse variances; they are normalised to mean
+/// one. Times must be finite and strictly increasing, values finite, n ≥ 3.
+pub fn smooth_into(
+    t: &[f64],
+    y: &[f64],
+    weights: Option<&[f64]>,
+    cfg: &SplineConfig,
+    ws: &mut SplineWorkspace,
+    value: &mut [f64],
+    rate: &mut [f64],
+) -> Result<SplineInfo> {
+    cfg.validate()?;
+    let n = t.len();
+    check_record(t, y, weights)?;
+    if value.len() != n || rate.len() != n {
+        return Err(Error::invalid(
+            "output buffers",
+            format!("need length {n}, got {} and {}", value.len(), rate.len()),
+        ));
+    }
+    let tscale = t[n - 1] - t[0];
+    setup(ws, t, y, weights);
+    let m = n - 2;
+
+    // λ in scaled time: λ_x = λ_t / T³.
+    let info = match cfg.smoothing {
+        Smoothing::Fixed(lambda) => {
+            let lx = lambda / tscale.powi(3);
+            let (rss, edf) = evaluate(ws, y, lx, false)?;
+            SplineInfo {
+                lambda,
+                edf,
+                rss,
+                criterion: f64::NAN,
+                at_bound: false,
+                evaluations: 1,
+            }
+        }
+        Smoothing::Gcv | Smoothing::NoiseSigma(_) => {
+            let sigma2 = match cfg.smoothing {
+                Smoothing::NoiseSigma(s) => Some(s * s),
+                _ => None,
+            };
+            let nf = n as f64;
+            let score = |rss: f64, edf: f64| -> f64 {
+                match sigma2 {
+                    None => {
+                        let dof = nf - edf;
+                        if dof <= 1e-9 * nf {
+                            f64::INFINITY
+                        } else {
+                            nf * rss / (dof * dof)
+                        }
+                    }
+                    Some(s2) => rss / nf - s2 + 2.0 * s2 * edf / nf,
+                }
+            };
+            // Scale of λ at which data fidelity and roughness weigh alike, then a range
+            // from well inside interpolation to well beyond the straight line.
+            let tr_r: f64 = ws.r0[..m].iter().sum();
+            let tr_m: f64 = ws.m0[..m].iter().sum();
+            let lam_star = tr_r / tr_m;
+            let lo = (lam_star * 1e-4).log10();
+            let hi = (10.0 * nf).log10().max(lo + 2.0);
+            let steps = ((hi - lo) * cfg.grid_per_decade as f64).ceil() as usize;
+            let mut evals = 0usize;
+            let mut best = (f64::INFINITY, 0usize, lo);
+            for k in 0..=steps {
+                let ll = lo + (hi - lo) * k as f64 / steps as f64;
+                let (rss, edf) = evaluate(ws, y, 10f64.powf(ll), true)?;
+                evals += 1;
+                let v = score(rss, edf);
+                if v < best.0 {
+                    best = (v, k, ll);
+                }
+            }
+            let dl = (hi - lo) / steps as f64;
+            let at_bound = best.1 == 0 || best.1 == steps;
+            // Golden-section refinement on the bracket around the best grid point.
+            let (mut a, mut b) = ((best.2 - dl).max(lo), (best.2 + dl).min(hi));
+            let gr = 0.5 * (5f64.sqrt() - 1.0);
+            let mut c = b - gr * (b - a);
+            let mut d = a + gr * (b - a);
+            let mut fc = {
+                let (rss, edf) = evaluate(ws, y, 10f64.powf(c), true)?;
+                score(rss, edf)
+            };
+            let mut fd = {
+                let (rss, edf) = evaluate(ws, y, 10f64.powf(d), true)?;
+                score(rss, edf)
+            };
+            evals += 2;
+            let mut iterations = 0;
+            while (b - a) > cfg.log10_tolerance {
+                iterations += 1;
+                if iterations > 200 {
+                    return Err(Error::NotConverged {
+                        solver: "golden-section search for the smoothing parameter".into(),
+                        iterations,
+                        detail: format!("bracket still {:.3e} decades wide", b - a),
+                    });
+                }
+                if fc <= fd {
+                    b = d;
+                    d = c;
+                    fd = fc;
+                    c = b - gr * (b - a);
+                    let (rss, edf) = evaluate(ws, y, 10f64.powf(c), true)?;
+                    fc = score(rss, edf);
+                } else {
+                    a = c;
+                    c = d;
+                    fc = fd;
+                    d = a + gr * (b - a);
+                    let (rss, edf) = evaluate(ws, y, 10f64.powf(d), true)?;
+                    fd = score(rss, edf);
+                }
+                evals += 1;
+            }
+            let mut ll = 0.5 * (a + b);
+            if best.0 < fc.min(fd) {
+                ll = best.2;
+            }
+            let (rss, edf) = evaluate(ws, y, 10f64.powf(ll), true)?;
+            evals += 1;
+            SplineInfo {
+                lambda: 10f64.powf(ll) * tscale.powi(3),
+                edf,
+                rss,
+                criterion: score(rss, edf),
+                at_bound,
+                evaluations: evals,
+            }
+        }
+    };
+
+    // Values and analytic first derivatives of the cubic pieces at the knots.
+    let x = &ws.x;
+    let h = &ws.h;
+    let g = &ws.g;
+    let gam = |i: usize| -> f64 {
+        if i == 0 || i == n - 1 {
+            0.0
+        } else {
+            ws.gamma[i - 1]
+        }
+    };
+    let _ = x;
+    for i in 0..n {
+        value[i] = g[i];
+        let dx = if i < n - 1 {
+            (g[i + 1] - g[i]) / h[i] - h[i] * (2.0 * gam(i) + gam(i + 1)) / 6.0
+        } else {
+            (g[n - 1] - g[n - 2]) / h[n - 2] + h[n - 2] * (gam(n - 2) + 2.0 * gam(n - 1)) / 6.0
+        };
+        rate[i] = dx / tscale;
+    }
+    Ok(info)
+}
+
+fn check_record(t: &[f64], y: &[f64], weights: Option<&[f64]>) -> Result<()> {
+    let n = t.len();
+    if y.len() != n {
+        return Err(Error::invalid(
+            "record",
+            format!("{n} times but {} values", y.len()),
+        ));
+    }
+    if n < 3 {
+        return Err(Error::invalid(
+            "record",
+            format!("a smoothing spline needs at least 3 samples, got {n}"),
+        ));
+    }
+    for (i, (&ti, &yi)) in t.iter().zip(y).enumerate() {
+        if !ti.is_finite() {
+            return Err(Error::invalid(
+                "time",
+                format!("sample {i}: t = {ti} is not finite"),
+            ));
+        }
+        if !yi.is_finite() {
+            return Err(Error::invalid(
+                "value",
+                format!("sample {i} (t = {ti}): value is {yi}"),
+            ));
+        }
+        if i > 0 {
+            let tp = t[i - 1];
+            if ti == tp {
+                return Err(Error::invalid(
+                    "time",
+                    format!("samples {} and {i}: repeated time t = {ti}", i - 1),
+                ));
+            }
+            if ti < tp {
+                return Err(Error::invalid(
+                    "time",
+                    format!(
+                        "samples {} and {i}: time decreases ({tp} then {ti}); times must increase",
+                        i - 1
+                    ),
+                ));
+            }
+        }
+    }
+    if let Some(w) = weights {
+        if w.len() != n {
+            return Err(Error::invalid(
+                "weights",
+                format!("{n} samples but {} weights", w.len()),
+            ));
+        }
+        if let Some((i, wi)) = w
+            .iter()
+            .enumerate()
+            .find(|(_, w)| !(w.is_finite() && **w > 0.0))
+        {
+            return Err(Error::invalid(
+                "weights",
+                format!("weight {i} is {wi}; weights must be finite and > 0"),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Fill the λ-independent parts: scaled knots, Q, R, M = QᵀW⁻¹Q and Qᵀy.
+fn setup(ws: &mut SplineWorkspace, t: &[f64], y: &[f64], weights: Option<&[f64]>) {
+    let n = t.len();
+    let m = n - 2;
+    let t0 = t[0];
+    let tscale = t[n - 1] - t0;
+    let resize = |v: &mut Vec<f64>, k: usize| {
+        v.clear();
+        v.resize(k, 0.0);
+    };
+    for v in [&mut ws.x, &mut ws.w, &mut ws.g] {
+        resize(v, n);
+    }
+    resize(&mut ws.h, n - 1);
+    for v in [
+        &mut ws.qa,
+        &mut ws.qb,
+        &mut ws.qc,
+        &mut ws.r0,
+        &mut ws.r1,
+        &mut ws.m0,
+        &mut ws.m1,
+        &mut ws.m2,
+        &mut ws.qty,
+        &mut ws.d,
+        &mut ws.l1,
+        &mut ws.l2,
+        &mut ws.u,
+        &mut ws.gamma,
+    ] {
+        resize(v, m);
+    }
+    for (xi, ti) in ws.x.iter_mut().zip(t) {
+        *xi = (ti - t0) / tscale;
+    }
+    // Differences of the original times keep full relative precision for uneven steps.
+    for i in 0..n - 1 {
+        ws.h[i] = (t[i + 1] - t[i]) / tscale;
+    }
+    match weights {
+        Some(w) => {
+            let mean = w.iter().sum::<f64>() / n as f64;
+            for (a, b) in ws.w.iter_mut().zip(w) {
+                *a = b / mean;
+            }
+        }
+        None => ws.w.iter_mut().for_each(|a| *a = 1.0),
+    }
+    let h = &ws.h;
+    for j in 0..m {
+        ws.qa[j] = 1.0 / h[j];
+        ws.qb[j] = -1.0 / h[j] - 1.0 / h[j + 1];
+        ws.qc[j] = 1.0 / h[j + 1];
+        ws.r0[j] = (h[j] + h[j + 1]) / 3.0;
+        ws.r1[j] = if j + 1 < m { h[j + 1] / 6.0 } else { 0.0 };
+        ws.qty[j] = ws.qa[j] * y[j] + ws.qb[j] * y[j + 1] + ws.qc[j] * y[j + 2];
+    }
+    let w = &ws.w;
+    for j in 0..m {
+        ws.m0[j] =
+            ws.qa[j].powi(2) / w[j] + ws.qb[j].powi(2) / w[j + 1] + ws.qc[j].powi(2) / w[j + 2];
+        ws.m1[j] = if j + 1 < m {
+            ws.qb[j] * ws.qa[j + 1] / w[j + 1] + ws.qc[j] * ws.qb[j + 1] / w[j + 2]
+        } else {
+            0.0
+        };
+        ws.m2[j] = if j + 2 < m {
+            ws.qc[j] * ws.qa[j + 2] / w[j + 2]
+        } else {
+            0.0
+        };
+    }
+}
+
+/// Factorise `B = R + λM`, solve for γ and g, and return `(Σ w r², tr A)`; the trace only
+/// when `want_trace` (otherwise NaN).
+fn evaluate(ws: &mut SplineWorkspace, y: &[f64], lx: f64, want_trace: bool) -> Result<(f64, f64)> {
+    let n = y.len();
+    let m = n - 2;
+    // Banded LDLᵀ of the pentadiagonal B.
+    for i in 0..m {
+        let b0 = ws.r0[i] + lx * ws.m0[i];
+        let b1 = if i + 1 < m {
+            ws.r1[i] + lx * ws.m1[i]
+        } else {
+            0.0
+        };
+        let b2 = if i + 2 < m { lx * ws.m2[i] } else { 0.0 };
+        let mut d = b0;
+        if i >= 1 {
+            d -= ws.l1[i - 1] * ws.l1[i - 1] * ws.d[i - 1];
+        }
+        if i >= 2 {
+            d -= ws.l2[i - 2] * ws.l2[i - 2] * ws.d[i - 2];
+        }
+        if !(d > 0.0 && d.is_finite()) {
+            return Err(Error::NotConverged {
+                solver: "banded Cholesky factorisation of the smoothing-spline system".into(),
+                iterations: i,
+                detail: format!("pivot {d:e} at row {i} for lambda {lx:e} (scaled): the system is not positive definite in floating point"),
+            });
+        }
+        ws.d[i] = d;
+        let mut l1 = b1;
+        if i >= 1 {
+            l1 -= ws.l2[i - 1] * ws.l1[i - 1] * ws.d[i - 1];
+        }
+        ws.l1[i] = l1 / d;
+        ws.l2[i] = b2 / d;
+    }
+    // Forward, diagonal and backward substitution.
+    for i in 0..m {
+        let mut u = ws.qty[i];
+        if i >= 1 {
+            u -= ws.l1[i - 1] * ws.u[i - 1];
+        }
+        if i >= 2 {
+            u -= ws.l2[i - 2] * ws.u[i - 2];
+        }
+        ws.u[i] = u;
+    }
+    for i in (0..m).rev() {
+        let mut gm = ws.u[i] / ws.d[i];
+        if i + 1 < m {
+            gm -= ws.l1[i] * ws.gamma[i + 1];
+        }
+        if i + 2 < m {
+            gm -= ws.l2[i] * ws.gamma[i + 2];
+        }
+        ws.gamma[i] = gm;
+    }
+    // g = y − λ W⁻¹ Q γ.
+    let mut rss = 0.0;
+    for (i, &yi) in y.iter().enumerate() {
+        let mut qg = 0.0;
+        if i < m {
+            qg += ws.qa[i] * ws.gamma[i];
+        }
+        if i >= 1 && i - 1 < m {
+            qg += ws.qb[i - 1] * ws.gamma[i - 1];
+        }
+        if i >= 2 && i - 2 < m {
+            qg += ws.qc[i - 2] * ws.gamma[i - 2];
+        }
+        let g = yi - lx * qg / ws.w[i];
+        ws.g[i] = g;
+        rss += ws.w[i] * (yi - g) * (yi - g);
+    }
+    if !want_trace {
+        return Ok((rss, f64::NAN));
+    }
+    // Central band of B⁻¹ (Hutchinson & de Hoog 1985) and tr(B⁻¹ M).
+    let (mut s0n, mut s0nn, mut s1n) = (0.0, 0.0, 0.0); // S[i+1][i+1], S[i+2][i+2], S[i+1][i+2]
+    let mut tr = 0.0;
+    for i in (0..m).rev() {
+        let l1 = ws.l1[i];
+        let l2 = ws.l2[i];
+        let s2 = -l1 * s1n - l2 * s0nn;
+        let s1 = -l1 * s0n - l2 * s1n;
+        let s0 = 1.0 / ws.d[i] - l1 * s1 - l2 * s2;
+        tr += s0 * ws.m0[i] + 2.0 * s1 * ws.m1[i] + 2.0 * s2 * ws.m2[i];
+        s0nn = s0n;
+        s0n = s0;
+        s1n = s1;
+    }
+    let edf = n as f64 - lx * tr;
+    Ok((rss, edf))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::{DMatrix, DVector};
+
+    /// Dense Green–Silverman solve for comparison.
+    fn dense(t: &[f64], y: &[f64], w: &[f64], lambda: f64) -> (Vec<f64>, f64) {
+        let n = t.len();
+        let m = n - 2;
+        let h: Vec<f64> = (0..n - 1).map(|i| t[i + 1] - t[i]).collect();
+        let mut q = DMatrix::zeros(n, m);
+        let mut r = DMatrix::zeros(m, m);
+        for j in 0..m {
+            q[(j, j)] = 1.0 / h[j];
+            q[(j + 1, j)] = -1.0 / h[j] - 1.0 / h[j + 1];
+            q[(j + 2, j)] = 1.0 / h[j + 1];
+            r[(j, j)] = (h[j] + h[j + 1]) / 3.0;
+            if j + 1 < m {
+                r[(j, j + 1)] = h[j + 1] / 6.0;
+                r[(j + 1, j)] = h[j + 1] / 6.0;
+            }
+        }
+        let wbar = w.iter().sum::<f64>() / n as f64;
+        let winv = DMatrix::from_diagonal(&DVector::from_iterator(n, w.iter().map(|v| wbar / v)));
+        // Hat matrix A = (I + λ W⁻¹ K)⁻¹ with K = Q R⁻¹ Qᵀ.
+        let k = &q * r.clone().try_inverse().unwrap() * q.transpose();
+        let a = (DMatrix::identity(n, n) + lambda * &winv * k)
+            .try_inverse()
+            .unwrap();
+        let g = &a * DVector::from_column_slice(y);
+        (g.iter().copied().collect(), a.trace())
+    }
+
+    #[test]
+    fn banded_solution_and_trace_match_dense_solve() {
+        let t: Vec<f64> = (0..12)
+            .map(|i| (i as f64).powf(1.3) * 0.7 + 0.1 * (i as f64).sin())
+            .collect();
+        let y: Vec<f64> = t.iter().map(|x| (x * 0.9).sin() + 0.1 * x).collect();
+        let w: Vec<f64> = (0..12).map(|i| 1.0 + 0.3 * (i % 3) as f64).collect();
+        for &lambda in &[1e-3, 0.1, 3.0, 100.0] {
+            let cfg = SplineConfig {
+                smoothing: Smoothing::Fixed(lambda),
+                ..Default::default()
+            };
+            let fit = smooth(&t, &y, Some(&w), &cfg).unwrap();
+            let (g, tr) = dense(&t, &y, &w, lambda);
+            for (a, b) in fit.value.iter().zip(&g) {
+                assert!((a - b).abs() < 1e-9, "lambda {lambda}: {a} vs {b}");
+            }
+            // Trace from the band-inverse recursion, checked through a GCV-mode evaluation.
+            let mut ws = SplineWorkspace::new();
+            setup(&mut ws, &t, &y, Some(&w));
+            let tscale = t[11] - t[0];
+            let (_, edf) = evaluate(&mut ws, &y, lambda / tscale.powi(3), true).unwrap();
+            assert!(
+                (edf - tr).abs() < 1e-8,
+                "lambda {lambda}: edf {edf} vs dense {tr}"
+            );
+        }
+    }
+
+    #[test]
+    fn rate_matches_finite_difference_of_the_spline_pieces() {
+        let t: Vec<f64> = (0..20).map(|i| i as f64 * 1e-7).collect();
+        let y: Vec<f64> = t.iter().map(|x| (x * 2e6).sin() * 1e-6).collect();
+        let cfg = SplineConfig {
+            smoothing: Smoothing::Fixed(1e-30),
+            ..Default::default()
+        };
+        let fit = smooth(&t, &y, None, &cfg).unwrap();
+        // Central difference of the cubic piece through knot 10 using the spline formula.
+        let i = 10;
+        let h = t[i + 1] - t[i];
+        let g = |s: f64| -> f64 {
+            let (a, b) = (t[i], t[i + 1]);
+            let (ga, gb) = (fit.second[i], fit.second[i + 1]);
+            ((s - a) * fit.value[i + 1] + (b - s) * fit.value[i]) / h
+                - (s - a) * (b - s) / 6.0 * ((1.0 + (s - a) / h) * gb + (1.0 + (b - s) / h) * ga)
+        };
+        let eps = h * 1e-4;
+        let fd = (g(t[i] + eps) - g(t[i])) / eps;
+        let mut ws = SplineWorkspace::new();
+        let (mut v, mut r) = (vec![0.0; 20], vec![0.0; 20]);
+        smooth_into(&t, &y, None, &cfg, &mut ws, &mut v, &mut r).unwrap();
+        assert!(
+            (fd - r[i]).abs() < 1e-4 * r[i].abs().max(1.0),
+            "{fd} vs {}",
+            r[i]
+        );
+    }
+}

@@ -29,6 +29,7 @@ enum Command {
     /// Smooth a record value(t) with a cubic smoothing spline and differentiate it.
     ///
     /// IN has columns `t` (s) and `value`; OUT gets `t,value,rate`.
+    #[command(allow_negative_numbers = true)]
     Spline {
         /// Input CSV with columns t, value.
         input: PathBuf,
@@ -43,6 +44,7 @@ enum Command {
         sigma: Option<f64>,
     },
     /// Shock metrics of one free-surface velocity profile (columns t, ufs).
+    #[command(allow_negative_numbers = true)]
     Metrics {
         /// Profile CSV with columns t (s) and ufs (m/s).
         profile: PathBuf,

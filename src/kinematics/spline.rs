@@ -267,17 +267,30 @@ pub fn smooth_into(
             let steps = ((hi - lo) * cfg.grid_per_decade as f64).ceil() as usize;
             let mut evals = 0usize;
             let mut best = (f64::INFINITY, 0usize, lo);
+            // At very large λ the pentadiagonal system inherits the n⁴ condition number of
+            // the fourth-difference operator and the factorisation can lose positive
+            // definiteness in floating point (seen for n ≳ 10⁵). Such λ are far past any
+            // useful smoothing for records that long: they end the scan.
+            let mut last = steps;
             for k in 0..=steps {
                 let ll = lo + (hi - lo) * k as f64 / steps as f64;
-                let (rss, edf) = evaluate(ws, y, 10f64.powf(ll), true)?;
                 evals += 1;
+                let (rss, edf) = match evaluate(ws, y, 10f64.powf(ll), true) {
+                    Ok(v) => v,
+                    Err(e) if k == 0 => return Err(e),
+                    Err(_) => {
+                        last = k - 1;
+                        break;
+                    }
+                };
                 let v = score(rss, edf);
                 if v < best.0 {
                     best = (v, k, ll);
                 }
             }
-            let dl = (hi - lo) / steps as f64;
-            let at_bound = best.1 == 0 || best.1 == steps;
+            let hi = lo + (hi - lo) * last as f64 / steps as f64;
+            let dl = (hi - lo) / last.max(1) as f64;
+            let at_bound = best.1 == 0 || best.1 == last;
             // Golden-section refinement on the bracket around the best grid point.
             let (mut a, mut b) = ((best.2 - dl).max(lo), (best.2 + dl).min(hi));
             let gr = 0.5 * (5f64.sqrt() - 1.0);

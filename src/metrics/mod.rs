@@ -72,7 +72,7 @@ impl Default for PlateauConfig {
             window_fraction: 0.2,
             min_level_fraction: 0.7,
             spread_factor: 1.5,
-            flat_fraction: 0.002,
+            flat_fraction: 0.0005,
             band_sigmas: 3.0,
             max_drift_fraction: 0.03,
         }
@@ -497,9 +497,17 @@ fn find_plateau(t: &[f64], y: &[f64], cfg: &PlateauConfig) -> Result<Plateau> {
     let m = mean(w);
     let spread = std_dev(w);
     let duration = tw[tw.len() - 1] - tw[0];
-    let drift = slope(tw, w) * duration;
-    // Drift uncertainty from noise alone: σ·√(12/N) for an evenly sampled window.
-    let drift_noise = spread * (12.0 / w.len() as f64).sqrt();
+    let b_fit = slope(tw, w);
+    let drift = b_fit * duration;
+    // Drift uncertainty from noise alone: σ_r·√(12/N) for an evenly sampled window, with σ_r
+    // the scatter about the fitted line (a ramp has none, a noisy plateau its noise).
+    let mt = mean(tw);
+    let resid: Vec<f64> = tw
+        .iter()
+        .zip(w)
+        .map(|(x, v)| v - m - b_fit * (x - mt))
+        .collect();
+    let drift_noise = std_dev(&resid) * (12.0 / w.len() as f64).sqrt();
     if drift.abs() > cfg.max_drift_fraction * m.abs() + 3.0 * drift_noise {
         return Err(Error::invalid(
             "profile",

@@ -381,7 +381,7 @@ struct Manifest {
 
 /// Writes a results bundle: datasets with units and descriptions, attributes, then
 /// [`finish`](Self::finish). Implemented by [`NpyBundleWriter`] and, with the feature
-/// `hdf5`, [`H5BundleWriter`]; [`create_bundle`] picks one from a [`BundleFormat`].
+/// `hdf5`, `H5BundleWriter`; [`create_bundle`] picks one from a [`BundleFormat`].
 pub trait ResultsWriter {
     /// Write one dataset now (arrays are not kept in memory). The name must be new.
     fn write_dataset(

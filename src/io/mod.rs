@@ -1,5 +1,41 @@
 //! Data input and output: frame stacks (TIFF), tables (CSV) and results bundles
 //! (a folder of `.npy` arrays with a JSON manifest; one `.h5` file behind the `hdf5` feature).
+//!
+//! # Frame stacks ([`tiff`])
+//!
+//! A camera's image sequence is a folder of single-page TIFF files (`.tif`/`.tiff`, in natural
+//! file-name order: `img_2.tif` before `img_10.tif`) or one multi-page TIFF (pages in file
+//! order). [`FrameStack::open`] takes either, checks every header (grayscale, same size, same
+//! bit depth) and decodes nothing; [`FrameStack::frame`] decodes one frame, [`FrameStack::iter`]
+//! streams them one at a time. [`read_frame`] reads a single file.
+//!
+//! Frames are 8- or 16-bit unsigned grayscale, decoded to `f32` grey levels `0 … 2^b − 1`
+//! ([`Frame`]); the true depth `b` of 10-, 12- (or 14-) bit data in 16-bit samples comes from the
+//! TIFF tag `MaxSampleValue` (281) `= 2^b − 1`, falling back to `BitsPerSample`.
+//! [`write_frame_tiff`], [`write_multipage_tiff`] and the streaming [`TiffStackWriter`] write
+//! 8-bit samples for `bit_depth ≤ 8`, else 16-bit, always with `MaxSampleValue`.
+//!
+//! # Results bundles ([`bundle`])
+//!
+//! One writer API, [`ResultsWriter`], with two back ends that hold the same dataset names,
+//! dtypes, shapes, units and attributes: [`NpyBundleWriter`] (a folder of NumPy `.npy` files
+//! plus `manifest.json`; always built) and `H5BundleWriter` (one `.h5` file whose datasets
+//! carry `units` and `description` attributes; cargo feature `hdf5`, system libhdf5).
+//! [`create_bundle`] picks one from a [`BundleFormat`] (`npy` / `h5` in configuration);
+//! [`open_bundle`] reads either back. The file layouts, the `manifest.json` schema and the
+//! units convention are in the [`bundle`] module docs.
+//!
+//! # Units
+//!
+//! Grey levels are in the sensor's own counts; everything in a results bundle carries a unit
+//! string (SI symbols: `m`, `s`, `m/s`, `Pa`, `px` for image-space quantities, `1` for a
+//! dimensionless ratio, empty for indices and status codes).
+//!
+//! # Errors
+//!
+//! Every failure names the file (and page) and says what is wrong: missing path, no TIFF in a
+//! folder, undecodable file, colour image, mixed sizes ([`Error::FrameSizeMismatch`](crate::Error::FrameSizeMismatch)),
+//! mixed bit depths, bad dataset names, an unfinished bundle, `h5` asked for without the feature.
 
 pub mod bundle;
 mod frame;

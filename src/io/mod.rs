@@ -52,3 +52,6 @@ pub use bundle::{
     Dtype, NpyBundleWriter, ResultsWriter,
 };
 pub use frame::Frame;
+pub mod table;
+
+pub use table::{write_csv, Table};

@@ -25,6 +25,10 @@
 //! [`open_bundle`] reads either back. The file layouts, the `manifest.json` schema and the
 //! units convention are in the [`bundle`] module docs.
 //!
+//! # Tables ([`table`])
+//!
+//! CSV files with a header line; columns are found by name (see [`Table`]).
+//!
 //! # Units
 //!
 //! Grey levels are in the sensor's own counts; everything in a results bundle carries a unit
@@ -39,6 +43,7 @@
 
 pub mod bundle;
 mod frame;
+pub mod table;
 pub mod tiff;
 
 pub use self::tiff::{
@@ -52,6 +57,4 @@ pub use bundle::{
     Dtype, NpyBundleWriter, ResultsWriter,
 };
 pub use frame::Frame;
-pub mod table;
-
 pub use table::{write_csv, Table};

@@ -423,9 +423,16 @@ impl FrameStack {
     /// Decode frame `i` (0-based).
     pub fn frame(&self, i: usize) -> Result<Frame> {
         if i >= self.len() {
-            return Err(Error::invalid(
-                "frame index",
-                format!("{i} is past the end of a {}-frame stack", self.len()),
+            let at = match &self.source {
+                FrameSource::Folder { dir, .. } => dir,
+                FrameSource::MultiPage { path, .. } => path,
+            };
+            return Err(Error::format(
+                at,
+                format!(
+                    "frame index {i} is past the end of this {}-frame stack",
+                    self.len()
+                ),
             ));
         }
         match &self.source {

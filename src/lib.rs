@@ -33,7 +33,9 @@
 #![warn(missing_docs)]
 #![warn(clippy::unwrap_used)]
 
+pub mod calibration;
 pub mod error;
 pub mod io;
+pub mod synthetic;
 
 pub use error::{Error, Result};

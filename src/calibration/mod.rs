@@ -1,0 +1,517 @@
+//! Stereo (or single-camera) calibration from images of a planar dot grid.
+//!
+//! ```text
+//! DIR/cam0/*.tif, DIR/cam1/*.tif ─► detect (sub-pixel dot centres, grid numbering)
+//!     ─► bundle::initial_camera (Zhang, per camera) ─► bundle::adjust (per camera)
+//!     ─► stereo::initial_stereo ─► bundle::adjust (joint, one rigid cam0→cam1)
+//!     ─► perspective-bias correction of the centroids, re-adjust ─► calib.json
+//! ```
+//! Views are paired across cameras by sorted file name. A view whose grid is incomplete or
+//! ambiguous in any camera is skipped with a warning naming the file. The result reports
+//! per-view and overall RMS reprojection error, every dot's residual, every parameter's
+//! standard deviation, and warnings when the geometry is weak (few views, few tilted views,
+//! a near-singular parameter combination).
+
+pub mod bundle;
+pub mod camera;
+pub mod detect;
+pub mod stereo;
+pub mod target;
+
+use std::path::{Path, PathBuf};
+
+use nalgebra::{Vector2, Vector3};
+
+use crate::error::{Error, Result};
+use crate::io::Frame;
+
+pub use bundle::{BundleConfig, BundleState};
+pub use camera::{CalibrationFile, Camera, Pose, StereoExtrinsics};
+pub use detect::DetectConfig;
+pub use target::Target;
+
+use camera::{CameraStd, ParameterStd, StereoStd, ViewReport};
+
+/// Settings of [`calibrate`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibrationConfig {
+    /// Number of cameras, 1 or 2.
+    pub cameras: usize,
+    /// Dot detection.
+    pub detect: DetectConfig,
+    /// Free parameters and solver settings.
+    pub bundle: BundleConfig,
+    /// Passes of centroid perspective-bias correction (each re-runs the adjustment).
+    pub bias_iterations: usize,
+    /// Fewest usable views.
+    pub min_views: usize,
+    /// A view counts as tilted when its target normal is at least this far from cam0's
+    /// optical axis, degrees.
+    pub tilted_deg: f64,
+    /// Warn when fewer views than this are tilted.
+    pub min_tilted_views: usize,
+    /// Warn when fewer views than this are used (weak but solvable).
+    pub recommended_views: usize,
+    /// Warn when the smallest eigenvalue of the parameter correlation matrix is below this.
+    pub singular_eigenvalue: f64,
+    /// Warn when σ(f)/f exceeds this.
+    pub max_focal_rel_std: f64,
+}
+
+impl Default for CalibrationConfig {
+    fn default() -> Self {
+        CalibrationConfig {
+            cameras: 2,
+            detect: DetectConfig::default(),
+            bundle: BundleConfig::default(),
+            bias_iterations: 2,
+            min_views: 3,
+            tilted_deg: 10.0,
+            min_tilted_views: 3,
+            recommended_views: 6,
+            singular_eigenvalue: 1e-7,
+            max_focal_rel_std: 2e-3,
+        }
+    }
+}
+
+impl CalibrationConfig {
+    /// Check the configuration.
+    pub fn validate(&self) -> Result<()> {
+        if !(1..=2).contains(&self.cameras) {
+            return Err(Error::invalid("cameras", "must be 1 or 2"));
+        }
+        if self.min_views < 3 {
+            return Err(Error::invalid("min_views", "must be at least 3"));
+        }
+        self.detect.validate()?;
+        self.bundle.validate()
+    }
+}
+
+/// One view: its name (cam0's file) and one frame per camera.
+#[derive(Debug, Clone)]
+pub struct ViewImages {
+    /// Name shown in reports and warnings (the file name).
+    pub name: String,
+    /// One frame per camera.
+    pub frames: Vec<Frame>,
+}
+
+/// Dot centres of one view: its name and, per camera, the numbered centres (or why the
+/// grid was not found).
+#[derive(Debug, Clone)]
+pub struct ViewPoints {
+    /// Name of the view (file name).
+    pub name: String,
+    /// Per camera: row-major dot centres in pixels, or the reason of failure.
+    pub points: Vec<std::result::Result<Vec<Vector2<f64>>, String>>,
+}
+
+/// Detect the grid in every frame of every view.
+pub fn detect_views(views: &[ViewImages], target: &Target, cfg: &DetectConfig) -> Vec<ViewPoints> {
+    use rayon::prelude::*;
+    views
+        .par_iter()
+        .map(|v| ViewPoints {
+            name: v.name.clone(),
+            points: v
+                .frames
+                .iter()
+                .map(|f| {
+                    detect::detect_grid(f, target, cfg)
+                        .map(|g| g.centres_px)
+                        .map_err(|e| e.to_string())
+                })
+                .collect(),
+        })
+        .collect()
+}
+
+/// Calibrate from images (see the module docs).
+pub fn calibrate(
+    views: &[ViewImages],
+    target: &Target,
+    cfg: &CalibrationConfig,
+) -> Result<CalibrationFile> {
+    cfg.validate()?;
+    target.validate()?;
+    let mut sizes = Vec::new();
+    for c in 0..cfg.cameras {
+        let mut size = None;
+        for v in views {
+            let f = v.frames.get(c).ok_or_else(|| {
+                Error::invalid(
+                    "calibration",
+                    format!("view {} has no image for camera {c}", v.name),
+                )
+            })?;
+            match size {
+                None => size = Some((f.width, f.height)),
+                Some((w, h)) if (w, h) != (f.width, f.height) => {
+                    return Err(Error::FrameSizeMismatch {
+                        path: PathBuf::from(&v.name),
+                        expected_w: w,
+                        expected_h: h,
+                        got_w: f.width,
+                        got_h: f.height,
+                    })
+                }
+                _ => {}
+            }
+        }
+        sizes.push(size.ok_or_else(|| Error::invalid("calibration", "no views"))?);
+    }
+    let pts = detect_views(views, target, &cfg.detect);
+    calibrate_points(&pts, &sizes, target, cfg)
+}
+
+/// Calibrate from detected dot centres; `sizes[camera] = (width, height)`.
+pub fn calibrate_points(
+    views: &[ViewPoints],
+    sizes: &[(usize, usize)],
+    target: &Target,
+    cfg: &CalibrationConfig,
+) -> Result<CalibrationFile> {
+    cfg.validate()?;
+    let nc = cfg.cameras;
+    if sizes.len() != nc {
+        return Err(Error::invalid(
+            "calibration",
+            "one image size per camera is needed",
+        ));
+    }
+    let mut skipped = Vec::new();
+    let mut names = Vec::new();
+    let mut raw: bundle::Observations = Vec::new();
+    for v in views {
+        let mut per_cam = Vec::with_capacity(nc);
+        let mut why = Vec::new();
+        for c in 0..nc {
+            match v.points.get(c) {
+                Some(Ok(p)) if p.len() == target.len() => per_cam.push(p.clone()),
+                Some(Ok(p)) => why.push(format!(
+                    "cam{c}: {} dots, expected {}",
+                    p.len(),
+                    target.len()
+                )),
+                Some(Err(e)) => why.push(format!("cam{c}: {e}")),
+                None => why.push(format!("cam{c}: no image")),
+            }
+        }
+        if why.is_empty() {
+            names.push(v.name.clone());
+            raw.push(per_cam);
+        } else {
+            skipped.push(format!("{}: skipped ({})", v.name, why.join("; ")));
+        }
+    }
+    if raw.len() < cfg.min_views {
+        return Err(Error::invalid(
+            "calibration",
+            format!(
+                "only {} usable view(s) of {} (need at least {}); {}",
+                raw.len(),
+                views.len(),
+                cfg.min_views,
+                if skipped.is_empty() {
+                    "add views".to_string()
+                } else {
+                    skipped.join(" | ")
+                }
+            ),
+        ));
+    }
+    let tpts = target.points();
+    // Per camera: Zhang, then a single-camera adjustment.
+    let mut mono = Vec::with_capacity(nc);
+    for c in 0..nc {
+        let vs: Vec<&Vec<Vector2<f64>>> = raw.iter().map(|v| &v[c]).collect();
+        let (cam, poses) = bundle::initial_camera(
+            &tpts,
+            &vs,
+            sizes[c].0,
+            sizes[c].1,
+            cfg.bundle.focal_guess_px,
+        )?;
+        let obs: bundle::Observations = raw.iter().map(|v| vec![v[c].clone()]).collect();
+        let st = BundleState {
+            cameras: vec![cam],
+            poses,
+            stereo: None,
+        };
+        let rep = bundle::adjust(&tpts, &obs, &st, &cfg.bundle)?;
+        mono.push(rep.state);
+    }
+    let mut state = if nc == 2 {
+        let s = stereo::initial_stereo(&mono[0].poses, &mono[1].poses)?;
+        BundleState {
+            cameras: vec![mono[0].cameras[0], mono[1].cameras[0]],
+            poses: mono[0].poses.clone(),
+            stereo: Some(s),
+        }
+    } else {
+        mono[0].clone()
+    };
+    let mut report = bundle::adjust(&tpts, &raw, &state, &cfg.bundle)?;
+    state = report.state.clone();
+    for _ in 0..cfg.bias_iterations {
+        let corrected = correct_bias(&raw, &state, target)?;
+        report = bundle::adjust(&tpts, &corrected, &state, &cfg.bundle)?;
+        state = report.state.clone();
+    }
+    Ok(build_file(&names, skipped, &report, target, cfg))
+}
+
+/// Subtract each dot's centroid bias (Heikkilä 2000) predicted by the current estimate.
+fn correct_bias(
+    raw: &bundle::Observations,
+    st: &BundleState,
+    target: &Target,
+) -> Result<bundle::Observations> {
+    let tpts = target.points();
+    let stereo = st.stereo.unwrap_or_default();
+    raw.iter()
+        .zip(&st.poses)
+        .map(|(v, pose)| {
+            v.iter()
+                .enumerate()
+                .map(|(c, pts)| {
+                    let p = if c == 0 { *pose } else { stereo.compose(pose) };
+                    pts.iter()
+                        .enumerate()
+                        .map(|(d, uv)| {
+                            let b = detect::centroid_bias_px(
+                                &st.cameras[c],
+                                &p,
+                                &tpts[d],
+                                target.diameter_of(d) / 2.0,
+                            )
+                            .ok_or_else(|| {
+                                Error::invalid("calibration", "a dot projects behind the camera")
+                            })?;
+                            Ok(uv - b)
+                        })
+                        .collect()
+                })
+                .collect()
+        })
+        .collect()
+}
+
+fn build_file(
+    names: &[String],
+    skipped: Vec<String>,
+    rep: &bundle::BundleReport,
+    target: &Target,
+    cfg: &CalibrationConfig,
+) -> CalibrationFile {
+    let st = &rep.state;
+    let nc = st.cameras.len();
+    let nv = st.poses.len();
+    let mut views = Vec::with_capacity(nv);
+    for (v, name) in names.iter().enumerate() {
+        let rms: Vec<f64> = rep.residuals_px[v]
+            .iter()
+            .map(|r| (r.iter().map(|e| e.norm_squared()).sum::<f64>() / r.len() as f64).sqrt())
+            .collect();
+        let rv = st.poses[v].rvec();
+        let t = st.poses[v].translation;
+        views.push(ViewReport {
+            file: name.clone(),
+            rms_px: rms,
+            residuals_px: rep.residuals_px[v]
+                .iter()
+                .map(|r| r.iter().map(|e| [e.x, e.y]).collect())
+                .collect(),
+            rvec_rad: [rv.x, rv.y, rv.z],
+            tvec_m: [t.x, t.y, t.z],
+        });
+    }
+    let s = &rep.std_full;
+    let cams_std: Vec<CameraStd> = (0..nc)
+        .map(|c| {
+            let o = c * bundle::CAMERA_PARAMS;
+            CameraStd {
+                fx: s[o],
+                fy: s[o + 1],
+                cx: s[o + 2],
+                cy: s[o + 3],
+                skew: s[o + 4],
+                dist: [s[o + 5], s[o + 6], s[o + 7], s[o + 8], s[o + 9]],
+            }
+        })
+        .collect();
+    let so = nc * bundle::CAMERA_PARAMS + 6 * nv;
+    let stereo_std = st.stereo.map(|_| StereoStd {
+        rvec_rad: [s[so], s[so + 1], s[so + 2]],
+        t: [s[so + 3], s[so + 4], s[so + 5]],
+    });
+    // Weak geometry.
+    let mut warnings = Vec::new();
+    if nv < cfg.recommended_views {
+        warnings.push(format!(
+            "weak geometry: only {nv} views; at least {} well-tilted views are recommended",
+            cfg.recommended_views
+        ));
+    }
+    let tilts: Vec<f64> = st
+        .poses
+        .iter()
+        .map(|p| {
+            (p.rotation * Vector3::z())
+                .z
+                .abs()
+                .clamp(0.0, 1.0)
+                .acos()
+                .to_degrees()
+        })
+        .collect();
+    let tilted = tilts.iter().filter(|&&t| t >= cfg.tilted_deg).count();
+    if tilted < cfg.min_tilted_views {
+        warnings.push(format!(
+            "weak geometry: only {tilted} view(s) tilted by {}° or more (max tilt {:.1}°); focal length and \
+             target distance are poorly separated — add views tilted by 20–40°",
+            cfg.tilted_deg,
+            tilts.iter().cloned().fold(0.0, f64::max)
+        ));
+    }
+    if rep.min_correlation_eigenvalue < cfg.singular_eigenvalue {
+        warnings.push(format!(
+            "weak geometry: near-singular parameters (smallest correlation eigenvalue {:.2e}, mostly {})",
+            rep.min_correlation_eigenvalue,
+            rep.weakest_direction.join(", ")
+        ));
+    }
+    for (c, (cam, sd)) in st.cameras.iter().zip(&cams_std).enumerate() {
+        let rel = (sd.fx / cam.fx).max(sd.fy / cam.fy);
+        if rel > cfg.max_focal_rel_std {
+            warnings.push(format!(
+                "weak geometry: cam{c} focal length uncertain (σ/f = {:.2e} > {:.1e})",
+                rel, cfg.max_focal_rel_std
+            ));
+        }
+    }
+    let _ = target;
+    CalibrationFile {
+        cameras: st.cameras.clone(),
+        stereo: st.stereo.as_ref().map(StereoExtrinsics::from_pose),
+        rms_px: rep.rms_px,
+        views,
+        std: ParameterStd {
+            cameras: cams_std,
+            stereo: stereo_std,
+        },
+        stereo_angle_deg: st.stereo.as_ref().map(stereo::stereo_angle_deg),
+        skipped,
+        warnings,
+        solver: rep.solver.clone(),
+    }
+}
+
+/// Sorted `*.tif`/`*.tiff` files of a folder.
+fn list_tiffs(dir: &Path) -> Result<Vec<PathBuf>> {
+    let rd = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
+    let mut out = Vec::new();
+    for e in rd {
+        let p = e.map_err(|e| Error::io(dir, e))?.path();
+        let ext = p
+            .extension()
+            .and_then(|s| s.to_str())
+            .map(|s| s.to_ascii_lowercase());
+        if matches!(ext.as_deref(), Some("tif") | Some("tiff")) {
+            out.push(p);
+        }
+    }
+    out.sort();
+    Ok(out)
+}
+
+/// Read one grayscale TIFF (first page) as a frame.
+fn read_tiff(path: &Path) -> Result<Frame> {
+    let img =
+        image::open(path).map_err(|e| Error::format(path, format!("cannot read image: {e}")))?;
+    let (bit_depth, data): (u8, Vec<f32>) = match img {
+        image::DynamicImage::ImageLuma8(b) => {
+            (8, b.into_raw().into_iter().map(f32::from).collect())
+        }
+        image::DynamicImage::ImageLuma16(b) => {
+            (16, b.into_raw().into_iter().map(f32::from).collect())
+        }
+        other => {
+            let g = other.to_luma16();
+            (16, g.into_raw().into_iter().map(f32::from).collect())
+        }
+    };
+    let (w, h) = match image::image_dimensions(path) {
+        Ok(d) => (d.0 as usize, d.1 as usize),
+        Err(e) => return Err(Error::format(path, format!("cannot read image size: {e}"))),
+    };
+    Ok(Frame {
+        width: w,
+        height: h,
+        bit_depth,
+        data,
+    })
+}
+
+/// Read `DIR/cam0/*.tif` (and `DIR/cam1/*.tif` for two cameras), paired by sorted file name.
+pub fn read_views(dir: &Path, cameras: usize) -> Result<Vec<ViewImages>> {
+    let lists: Vec<Vec<PathBuf>> = (0..cameras)
+        .map(|c| list_tiffs(&dir.join(format!("cam{c}"))))
+        .collect::<Result<_>>()?;
+    if lists[0].is_empty() {
+        return Err(Error::format(dir.join("cam0"), "no .tif files"));
+    }
+    for (c, l) in lists.iter().enumerate().skip(1) {
+        if l.len() != lists[0].len() {
+            return Err(Error::format(
+                dir.join(format!("cam{c}")),
+                format!(
+                    "{} .tif files but cam0 has {}; views are paired by sorted file name",
+                    l.len(),
+                    lists[0].len()
+                ),
+            ));
+        }
+    }
+    let mut views = Vec::with_capacity(lists[0].len());
+    for i in 0..lists[0].len() {
+        let mut frames = Vec::with_capacity(cameras);
+        for l in &lists {
+            frames.push(read_tiff(&l[i])?);
+        }
+        let name = lists[0][i]
+            .file_name()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        views.push(ViewImages { name, frames });
+    }
+    // Sizes within a camera must agree (checked here to name the file).
+    for (c, list) in lists.iter().enumerate() {
+        let (w, h) = (views[0].frames[c].width, views[0].frames[c].height);
+        for (i, v) in views.iter().enumerate() {
+            let f = &v.frames[c];
+            if (f.width, f.height) != (w, h) {
+                return Err(Error::FrameSizeMismatch {
+                    path: list[i].clone(),
+                    expected_w: w,
+                    expected_h: h,
+                    got_w: f.width,
+                    got_h: f.height,
+                });
+            }
+        }
+    }
+    Ok(views)
+}
+
+/// `shockdic calibrate`: read the folder, detect, calibrate.
+pub fn calibrate_dir(
+    dir: &Path,
+    target: &Target,
+    cfg: &CalibrationConfig,
+) -> Result<CalibrationFile> {
+    let views = read_views(dir, cfg.cameras)?;
+    calibrate(&views, target, cfg)
+}

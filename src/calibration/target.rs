@@ -1,0 +1,213 @@
+//! Dot-grid calibration targets (`calib/targets/*.toml`).
+//!
+//! A target is a planar `rows × cols` grid of circular dots at pitch `spacing` (metres).
+//! Target frame: origin at dot (row 0, col 0), x along the columns, y along the rows,
+//! z = 0 on the plane; dot `(r, c)` is at `(c · spacing, r · spacing, 0)`. Dots are numbered
+//! row-major, `index = r · cols + c`.
+//!
+//! Optional marker dots (larger, of `marker_diameter`) at listed `[row, col]` positions fix
+//! the orientation: a square grid has eight symmetries (four rotations, each with or without
+//! a mirror), a rectangular one four, and [`Target::validate`] checks that the markers are
+//! invariant under none but the identity — then every camera numbers the dots the same way,
+//! whatever the in-plane rotation or handedness (mirror) of its image.
+
+use std::path::Path;
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// A dot-grid target definition, as read from TOML.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Target {
+    /// Number of dot rows.
+    pub rows: usize,
+    /// Number of dot columns.
+    pub cols: usize,
+    /// Dot pitch, metres.
+    pub spacing: f64,
+    /// Dot diameter, metres.
+    pub dot_diameter: f64,
+    /// Dark dots on a bright background (`true`) or bright dots on a dark one.
+    pub dark_dots: bool,
+    /// Diameter of the marker dots, metres (required when `markers` is not empty).
+    #[serde(default)]
+    pub marker_diameter: Option<f64>,
+    /// Marker dot positions, `[row, col]`.
+    #[serde(default)]
+    pub markers: Vec<[usize; 2]>,
+}
+
+impl Target {
+    /// Read and validate a target file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+        let t: Target = toml::from_str(&text)
+            .map_err(|e| Error::format(path, format!("not a dot-grid target: {e}")))?;
+        t.validate().map_err(|e| e.in_file(path))?;
+        Ok(t)
+    }
+
+    /// Check sizes, units and that the markers (if any) fix the orientation uniquely.
+    pub fn validate(&self) -> Result<()> {
+        if self.rows < 3 || self.cols < 3 {
+            return Err(Error::invalid("target", "rows and cols must be at least 3"));
+        }
+        if !(self.spacing > 0.0 && self.spacing.is_finite()) {
+            return Err(Error::invalid("target.spacing", "must be > 0 (metres)"));
+        }
+        if !(self.dot_diameter > 0.0 && self.dot_diameter < self.spacing) {
+            return Err(Error::invalid(
+                "target.dot_diameter",
+                "must be > 0 and smaller than the spacing (metres)",
+            ));
+        }
+        if !self.markers.is_empty() {
+            let Some(md) = self.marker_diameter else {
+                return Err(Error::invalid(
+                    "target.marker_diameter",
+                    "markers are listed but marker_diameter is missing",
+                ));
+            };
+            if !(md > self.dot_diameter * 1.15 && md < self.spacing) {
+                return Err(Error::invalid(
+                    "target.marker_diameter",
+                    "must be at least 15% larger than dot_diameter and smaller than the spacing",
+                ));
+            }
+            for m in &self.markers {
+                if m[0] >= self.rows || m[1] >= self.cols {
+                    return Err(Error::invalid(
+                        "target.markers",
+                        format!("[{}, {}] is outside the grid", m[0], m[1]),
+                    ));
+                }
+            }
+            let set = self.marker_set();
+            for s in self.symmetries().iter().skip(1) {
+                let mapped: Vec<bool> = (0..self.len()).map(|i| set[s[i]]).collect();
+                if mapped == set {
+                    return Err(Error::invalid(
+                        "target.markers",
+                        "the marker pattern is symmetric: it does not fix the grid's orientation \
+                         (place the markers asymmetrically, e.g. [[3,3],[3,5],[6,3]])",
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Number of dots.
+    pub fn len(&self) -> usize {
+        self.rows * self.cols
+    }
+
+    /// Whether the grid is empty (never, for a validated target).
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Dot centres in the target frame, metres, row-major.
+    pub fn points(&self) -> Vec<Vector3<f64>> {
+        (0..self.rows)
+            .flat_map(|r| {
+                (0..self.cols).map(move |c| {
+                    Vector3::new(c as f64 * self.spacing, r as f64 * self.spacing, 0.0)
+                })
+            })
+            .collect()
+    }
+
+    /// `true` for each dot (row-major) that is a marker.
+    pub fn marker_set(&self) -> Vec<bool> {
+        let mut s = vec![false; self.len()];
+        for m in &self.markers {
+            s[m[0] * self.cols + m[1]] = true;
+        }
+        s
+    }
+
+    /// Diameter of dot `index` (row-major), metres.
+    pub fn diameter_of(&self, index: usize) -> f64 {
+        let r = index / self.cols;
+        let c = index % self.cols;
+        if self.markers.iter().any(|m| m[0] == r && m[1] == c) {
+            self.marker_diameter.unwrap_or(self.dot_diameter)
+        } else {
+            self.dot_diameter
+        }
+    }
+
+    /// The grid's symmetries as index permutations `perm[i]` (row-major); the identity first.
+    /// Each maps dot `i` to the dot that takes its place after the symmetry.
+    pub fn symmetries(&self) -> Vec<Vec<usize>> {
+        let (rows, cols) = (self.rows, self.cols);
+        let mut out = Vec::new();
+        // (transpose?, flip rows?, flip cols?) — transposes only for square grids.
+        let transposes: &[bool] = if rows == cols {
+            &[false, true]
+        } else {
+            &[false]
+        };
+        for &tr in transposes {
+            for &fr in &[false, true] {
+                for &fc in &[false, true] {
+                    let perm = (0..rows * cols)
+                        .map(|i| {
+                            let (mut r, mut c) = (i / cols, i % cols);
+                            if tr {
+                                std::mem::swap(&mut r, &mut c);
+                            }
+                            if fr {
+                                r = rows - 1 - r;
+                            }
+                            if fc {
+                                c = cols - 1 - c;
+                            }
+                            r * cols + c
+                        })
+                        .collect();
+                    out.push(perm);
+                }
+            }
+        }
+        out
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn shipped_target_loads() {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("calib/targets/grid-9x9-2mm.toml");
+        let t = Target::load(&p).unwrap();
+        assert_eq!((t.rows, t.cols), (9, 9));
+        assert_eq!(t.spacing, 0.002);
+        assert_eq!(t.dot_diameter, 0.001);
+        assert!(t.dark_dots);
+        assert_eq!(t.points()[10], Vector3::new(0.002, 0.002, 0.0));
+    }
+
+    #[test]
+    fn symmetric_markers_are_rejected() {
+        let mut t = Target {
+            rows: 9,
+            cols: 9,
+            spacing: 0.002,
+            dot_diameter: 0.001,
+            dark_dots: true,
+            marker_diameter: Some(0.0014),
+            markers: vec![[3, 3], [3, 5], [5, 3]],
+        };
+        assert!(t.validate().is_err(), "symmetric about the diagonal");
+        t.markers = vec![[3, 3], [3, 5], [6, 3]];
+        t.validate().unwrap();
+        assert_eq!(t.symmetries().len(), 8);
+    }
+}

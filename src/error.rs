@@ -76,6 +76,23 @@ pub enum Error {
         /// Residual or reason.
         detail: String,
     },
+
+    /// The shock solver reached an invalid state (inverted zone, NaN, EOS out of range).
+    #[error("simulation failed at t = {time_s:.4e} s in {part} zone (column {column}, row {row}) of material {material}: {reason}; try a smaller solver.cfl or cell_m, or check the material parameters")]
+    SimulationFailed {
+        /// Zone column.
+        column: usize,
+        /// Zone row within its part.
+        row: usize,
+        /// `flyer` or `target`.
+        part: String,
+        /// Simulation time (s).
+        time_s: f64,
+        /// Material name of the zone.
+        material: String,
+        /// What went wrong.
+        reason: String,
+    },
 }
 
 impl Error {

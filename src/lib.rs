@@ -35,5 +35,6 @@
 
 pub mod error;
 pub mod io;
+pub mod solver;
 
 pub use error::{Error, Result};

@@ -1,0 +1,161 @@
+//! Mie-Grüneisen equation of state referenced to a linear `Us = C0 + S·up` Hugoniot.
+//!
+//! With the compression `η = 1 − ρ0/ρ` the Hugoniot pressure and energy are
+//! (Meyers, *Dynamic Behavior of Materials*, 1994, eqs. 5.23–5.26; McQueen et al. 1970):
+//!
+//! ```text
+//! p_H(η) = ρ0 C0² η / (1 − S η)²        (η ≥ 0; ρ0 C0² η in tension)
+//! e_H(η) = p_H η / (2 ρ0)
+//! p(ρ, e) = p_H + Γρ · (e − e_H),        Γρ = Γ0 ρ0 + b (ρ − ρ0)
+//! ```
+//!
+//! the last being the usual `Γ(ρ) = Γ0 ρ0/ρ + b (1 − ρ0/ρ)` (Steinberg, *Equation of
+//! state and strength properties of selected materials*, LLNL UCRL-MA-106439, 1996).
+//! Because `p` is linear in `e` the energy equation of the zone update can be solved
+//! exactly for the new energy (Wilkins 1964, section on the energy equation), see
+//! [`MieGruneisen::linear_in_e`]. `e` is specific internal energy (J/kg), zero at the
+//! reference state (ρ0, p = 0).
+
+/// Parameters of a Mie-Grüneisen EOS with a linear `Us–up` Hugoniot.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MieGruneisen {
+    /// Reference density ρ0 (kg/m³).
+    pub rho0_kgm3: f64,
+    /// Bulk sound speed C0 (m/s), the intercept of `Us = C0 + S·up`.
+    pub c0_mps: f64,
+    /// Slope S of `Us = C0 + S·up`.
+    pub s: f64,
+    /// Grüneisen parameter Γ0 at ρ0.
+    pub gamma0: f64,
+    /// First-order volume correction b of Γ (Steinberg's `b`; 0 gives Γρ = Γ0ρ0).
+    pub b: f64,
+}
+
+/// Largest fraction of the EOS's limiting compression `η = 1/S` accepted before a
+/// zone is declared out of the model's range.
+const ETA_LIMIT_FRACTION: f64 = 0.95;
+
+impl MieGruneisen {
+    /// Compression `η = 1 − ρ0/ρ` above which the EOS is declared invalid.
+    pub fn eta_max(&self) -> f64 {
+        if self.s > 1e-12 {
+            ETA_LIMIT_FRACTION / self.s
+        } else {
+            0.9
+        }
+    }
+
+    /// `(A, B)` with `p(ρ, e) = A + B·e` at density `rho` (returns `None` beyond the
+    /// EOS range, see [`MieGruneisen::eta_max`]).
+    #[inline]
+    pub fn linear_in_e(&self, rho: f64) -> Option<(f64, f64)> {
+        let eta = 1.0 - self.rho0_kgm3 / rho;
+        if !(eta < self.eta_max()) {
+            return None;
+        }
+        let k0 = self.rho0_kgm3 * self.c0_mps * self.c0_mps;
+        let ph = if eta > 0.0 {
+            let d = 1.0 - self.s * eta;
+            k0 * eta / (d * d)
+        } else {
+            k0 * eta
+        };
+        let eh = ph * eta / (2.0 * self.rho0_kgm3);
+        let gr = self.gamma0 * self.rho0_kgm3 + self.b * (rho - self.rho0_kgm3);
+        Some((ph - gr * eh, gr))
+    }
+
+    /// Pressure at density `rho` and specific energy `e`.
+    pub fn pressure(&self, rho: f64, e: f64) -> Option<f64> {
+        self.linear_in_e(rho).map(|(a, b)| a + b * e)
+    }
+
+    /// Squared adiabatic bulk sound speed `c² = ∂p/∂ρ|e + p/ρ² · ∂p/∂e|ρ`, floored at
+    /// a tenth of `C0²` so a zone in deep tension keeps a usable signal speed.
+    #[inline]
+    pub fn bulk_sound_speed_sq(&self, rho: f64, e: f64, p: f64) -> f64 {
+        let r0 = self.rho0_kgm3;
+        let eta = 1.0 - r0 / rho;
+        let k0 = r0 * self.c0_mps * self.c0_mps;
+        let (ph, dph) = if eta > 0.0 {
+            let d = 1.0 - self.s * eta;
+            (k0 * eta / (d * d), k0 * (1.0 + self.s * eta) / (d * d * d))
+        } else {
+            (k0 * eta, k0)
+        };
+        let eh = ph * eta / (2.0 * r0);
+        let deh = (dph * eta + ph) / (2.0 * r0);
+        let gr = self.gamma0 * r0 + self.b * (rho - r0);
+        let deta_drho = r0 / (rho * rho);
+        // ∂p/∂ρ at constant e.
+        let dp_drho = (dph - gr * deh) * deta_drho + self.b * (e - eh);
+        let c2 = dp_drho + p / (rho * rho) * gr;
+        c2.max(0.1 * self.c0_mps * self.c0_mps)
+    }
+
+    /// Shock velocity `C0 + S·up` for particle velocity `up`.
+    pub fn shock_velocity(&self, up_mps: f64) -> f64 {
+        self.c0_mps + self.s * up_mps
+    }
+
+    /// Hugoniot stress `ρ0 (C0 + S·up) up` for particle velocity `up`.
+    pub fn hugoniot_stress(&self, up_mps: f64) -> f64 {
+        self.rho0_kgm3 * self.shock_velocity(up_mps) * up_mps
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn pmma() -> MieGruneisen {
+        MieGruneisen {
+            rho0_kgm3: 1186.0,
+            c0_mps: 2600.0,
+            s: 1.5,
+            gamma0: 0.97,
+            b: 0.3,
+        }
+    }
+
+    #[test]
+    fn reference_state_has_zero_pressure() {
+        let m = pmma();
+        let p = m.pressure(m.rho0_kgm3, 0.0).unwrap();
+        assert!(p.abs() < 1e-6);
+    }
+
+    #[test]
+    fn hugoniot_state_matches_rankine_hugoniot() {
+        // On the Hugoniot, p(ρ, e_H) must equal ρ0 Us up with η = up/Us.
+        let m = pmma();
+        let up = 400.0;
+        let us = m.shock_velocity(up);
+        let eta: f64 = up / us;
+        let rho = m.rho0_kgm3 / (1.0 - eta);
+        let p_rh = m.hugoniot_stress(up);
+        let e_h = 0.5 * up * up;
+        let p = m.pressure(rho, e_h).unwrap();
+        assert!((p - p_rh).abs() / p_rh < 1e-12, "{p} vs {p_rh}");
+    }
+
+    #[test]
+    fn sound_speed_matches_finite_difference_along_isentrope() {
+        // c² = dp/dρ along de = p/ρ² dρ; central finite difference.
+        let m = pmma();
+        let (rho, e) = (1400.0, 5.0e4);
+        let p = m.pressure(rho, e).unwrap();
+        let h = 1e-3;
+        let pp = m.pressure(rho + h, e + p / (rho * rho) * h).unwrap();
+        let pm = m.pressure(rho - h, e - p / (rho * rho) * h).unwrap();
+        let fd = (pp - pm) / (2.0 * h);
+        let c2 = m.bulk_sound_speed_sq(rho, e, p);
+        assert!((fd - c2).abs() / c2 < 1e-6, "{fd} vs {c2}");
+    }
+
+    #[test]
+    fn beyond_limit_compression_is_rejected() {
+        let m = pmma();
+        assert!(m.linear_in_e(m.rho0_kgm3 / (1.0 - 0.99 / m.s), 0.0).is_none());
+    }
+}

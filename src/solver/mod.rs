@@ -1,0 +1,513 @@
+//! The 2-D explicit Lagrangian shock solver (plane strain): plate impact of a flyer on a
+//! target that may hold circular inclusions, in the Wilkins/HEMP staggered-grid tradition
+//! (Wilkins 1964, *Calculation of elastic-plastic flow*, Methods Comput. Phys. 3, 211).
+//!
+//! - [`scene`]: the scene file (TOML).
+//! - [`material`]: Mie-Grüneisen EOS, strength models, the built-in library.
+//! - [`microstructure`]: random sequential addition of circles, zone assignment.
+//! - [`mesh`]: the staggered structured mesh.
+//! - [`step`]: the zone and node updates.
+//! - [`boundary`]: flyer–target interface, free and lateral boundaries.
+//! - [`output`]: the results written by `shockdic simulate`.
+//!
+//! A homogeneous target (no inclusions) runs on a one-zone-wide periodic column — the
+//! same 2-D kernel, exact for planar impact and a few hundred times cheaper — unless
+//! `solver.force_2d` asks for the full strip. Coordinates: x across the strip, y along
+//! the impact (the flyer moves in +y; the target spans `0 ≤ y ≤ thickness` and its rear
+//! face at `y = thickness` is the free surface, whose normal velocity is `+v_y`).
+//! t = 0 is flyer–target contact. Every run is independent of the thread count: each
+//! node gathers its force from the zones in a fixed order, so results are bitwise equal.
+
+pub mod boundary;
+pub mod material;
+pub mod mesh;
+pub mod microstructure;
+pub mod output;
+pub mod scene;
+pub mod step;
+
+use std::time::Instant;
+
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::{Error, Result};
+use material::{Material, StrengthModel};
+use mesh::Mesh;
+use scene::{LateralBoundary, Scene};
+use step::{Physics, Steps, ZoneMaterial};
+
+/// Run-time options that are not part of the scene.
+#[derive(Debug, Clone, Default)]
+pub struct RunOptions {
+    /// Show an indicatif progress bar.
+    pub show_progress: bool,
+    /// Override `solver.threads`.
+    pub threads: Option<usize>,
+}
+
+/// Columns of the free-surface record, per node and output time.
+pub const FREE_SURFACE_FIELDS: [&str; 4] = ["v_normal_mps", "v_transverse_mps", "u_normal_m", "u_transverse_m"];
+
+/// Fields of a zone snapshot, per zone.
+pub const SNAPSHOT_FIELDS: [&str; 13] = [
+    "x_m", "y_m", "vx_mps", "vy_mps", "pressure_pa", "q_pa", "sxx_pa", "syy_pa", "sxy_pa",
+    "stress_yy_pa", "density_kgm3", "plastic_strain", "material",
+];
+
+/// A field snapshot of every zone at one time.
+#[derive(Debug, Clone)]
+pub struct Snapshot {
+    /// Time (s).
+    pub time_s: f64,
+    /// Zone rows (flyer first, then target).
+    pub rows: usize,
+    /// Zone columns.
+    pub cols: usize,
+    /// `rows × cols × SNAPSHOT_FIELDS.len()` values, row-major.
+    pub data: Vec<f64>,
+}
+
+/// Energy balance of a run (per unit depth, J/m).
+#[derive(Debug, Clone, Serialize, Default)]
+pub struct EnergyBalance {
+    /// Kinetic energy at t = 0 (the flyer's).
+    pub initial_j_per_m: f64,
+    /// Kinetic energy at the end.
+    pub kinetic_j_per_m: f64,
+    /// Internal energy at the end.
+    pub internal_j_per_m: f64,
+    /// Kinetic energy lost in interface node collisions (impact and re-contact).
+    pub contact_dissipation_j_per_m: f64,
+    /// `(kinetic + internal + contact − initial) / initial` at the end.
+    pub drift_relative: f64,
+    /// Largest |drift| over the output times.
+    pub max_abs_drift_relative: f64,
+    /// y-momentum at t = 0 (kg/s per m).
+    pub initial_momentum: f64,
+    /// y-momentum at the end.
+    pub final_momentum: f64,
+}
+
+/// Summary of a run, written to `summary.json`.
+#[derive(Debug, Clone, Serialize)]
+pub struct RunSummary {
+    /// Wall-clock run time (s).
+    pub run_time_s: f64,
+    /// Time steps taken.
+    pub steps: usize,
+    /// `"column"` (1-zone-wide) or `"2d"`.
+    pub mode: String,
+    /// Zone columns.
+    pub nx: usize,
+    /// Flyer zone rows.
+    pub flyer_rows: usize,
+    /// Target zone rows.
+    pub target_rows: usize,
+    /// Zone size (m).
+    pub cell_m: f64,
+    /// Simulated end time (s).
+    pub end_time_s: f64,
+    /// Worker threads.
+    pub threads: usize,
+    /// Grind time: wall time per zone per step (ns), including output.
+    pub grind_ns_per_zone_step: f64,
+    /// Number of inclusions placed.
+    pub inclusions: usize,
+    /// Circle area fraction placed by RSA.
+    pub placed_volume_fraction: f64,
+    /// Fraction of target zones assigned to the inclusion material.
+    pub achieved_volume_fraction: f64,
+    /// Energy and momentum balance.
+    pub energy: EnergyBalance,
+    /// Non-fatal notes (rounded thicknesses, ...).
+    pub warnings: Vec<String>,
+}
+
+/// Everything a run produces.
+#[derive(Debug, Clone)]
+pub struct SimulationResult {
+    /// Output times (s).
+    pub times_s: Vec<f64>,
+    /// Free-surface node count.
+    pub surface_nodes: usize,
+    /// Initial x of each free-surface node (m).
+    pub surface_x0_m: Vec<f64>,
+    /// `times × nodes × FREE_SURFACE_FIELDS.len()`, row-major.
+    pub free_surface: Vec<f64>,
+    /// Mean normal free-surface velocity at each output time (m/s).
+    pub ufs_mps: Vec<f64>,
+    /// Field snapshots.
+    pub snapshots: Vec<Snapshot>,
+    /// Inclusion centres (m, target frame).
+    pub inclusion_centres_m: Vec<(f64, f64)>,
+    /// Inclusion radius (m; 0 without inclusions).
+    pub inclusion_radius_m: f64,
+    /// Names of the material indices used in snapshots.
+    pub materials: Vec<String>,
+    /// Summary.
+    pub summary: RunSummary,
+}
+
+fn zone_material(m: &Material, strength: bool) -> ZoneMaterial {
+    let on = strength && !matches!(m.strength, StrengthModel::None);
+    ZoneMaterial {
+        eos: m.eos,
+        g: if on { m.shear_modulus_pa } else { 0.0 },
+        strength: if on { m.strength } else { StrengthModel::None },
+        p_min: -m.spall_pa,
+    }
+}
+
+struct Energies {
+    kinetic: f64,
+    internal: f64,
+    momentum: f64,
+}
+
+fn energies(mesh: &Mesh) -> Energies {
+    let l = mesh.layout;
+    let ncols = l.ncols();
+    let last = if l.periodic { l.nx } else { ncols };
+    let (mut k, mut p) = (0.0, 0.0);
+    for r in 0..l.nrows() {
+        for n in &mesh.nodes[r * ncols..r * ncols + last] {
+            k += 0.5 * n.mass * (n.vcx * n.vcx + n.vcy * n.vcy);
+            p += n.mass * n.vcy;
+        }
+    }
+    let ie = mesh.zones.iter().map(|z| z.mass * z.e).sum();
+    Energies {
+        kinetic: k,
+        internal: ie,
+        momentum: p,
+    }
+}
+
+/// Run a scene.
+pub fn simulate(scene: &Scene, opts: &RunOptions) -> Result<SimulationResult> {
+    scene.validate()?;
+    let threads = opts.threads.unwrap_or(scene.solver.threads);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::invalid("solver.threads", e.to_string()))?;
+    let threads_used = pool.current_num_threads();
+    pool.install(|| run(scene, opts, threads_used))
+}
+
+fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationResult> {
+    let started = Instant::now();
+    let sv = &scene.solver;
+    let mut warnings = Vec::new();
+    let flyer = material::resolve(&scene.impact.flyer, &scene.materials)?;
+    let matrix = material::resolve(&scene.target.material, &scene.materials)?;
+    let inc_spec = scene
+        .target
+        .inclusions
+        .as_ref()
+        .filter(|i| i.volume_fraction > 0.0);
+    let mut mats = vec![flyer, matrix];
+    if let Some(inc) = inc_spec {
+        mats.push(material::resolve(&inc.material, &scene.materials)?);
+    }
+    let zmats: Vec<ZoneMaterial> = mats.iter().map(|m| zone_material(m, sv.strength)).collect();
+    let rho0: Vec<f64> = mats.iter().map(|m| m.eos.rho0_kgm3).collect();
+    let ph = Physics {
+        cq: sv.viscosity_quadratic,
+        cl: sv.viscosity_linear,
+        hourglass: sv.hourglass,
+        cfl: sv.cfl,
+    };
+
+    let cell = sv.cell_m;
+    let two_d = inc_spec.is_some() || sv.force_2d;
+    let nx = if two_d {
+        ((scene.target.width_m / cell).round() as usize).max(1)
+    } else {
+        1
+    };
+    let nyf = ((scene.impact.flyer_thickness_m / cell).round() as usize).max(1);
+    let nyt = ((scene.target.thickness_m / cell).round() as usize).max(1);
+    for (what, want, got) in [
+        ("target.thickness_m", scene.target.thickness_m, nyt as f64 * cell),
+        ("impact.flyer_thickness_m", scene.impact.flyer_thickness_m, nyf as f64 * cell),
+    ] {
+        if (want - got).abs() > 1e-9 * want.max(1e-12) + 1e-3 * cell {
+            warnings.push(format!("{what} = {want} m rounded to {got} m ({} cells)", (got / cell).round()));
+        }
+    }
+    if two_d && (scene.target.width_m - nx as f64 * cell).abs() > 1e-3 * cell {
+        warnings.push(format!("target.width_m rounded to {} m", nx as f64 * cell));
+    }
+    let periodic = !two_d || sv.lateral_boundary == LateralBoundary::Periodic;
+
+    let mut target_mat = vec![1u16; nx * nyt];
+    let (mut placed_fraction, mut achieved_fraction, mut centres) = (0.0, 0.0, Vec::new());
+    if let Some(inc) = inc_spec {
+        let pl = microstructure::place(
+            nx as f64 * cell,
+            nyt as f64 * cell,
+            inc.diameter_m,
+            inc.volume_fraction,
+            inc.min_gap_m,
+            inc.seed,
+        )?;
+        let (mask, f) = pl.zone_mask(nx, nyt, cell);
+        for (m, &is) in target_mat.iter_mut().zip(&mask) {
+            if is {
+                *m = 2;
+            }
+        }
+        placed_fraction = pl.placed_fraction;
+        achieved_fraction = f;
+        centres = pl.centres_m;
+    }
+
+    let v0 = scene.impact.velocity_mps;
+    let mut mesh = Mesh::new(nx, nyf, nyt, cell, periodic, 0, &target_mat, &rho0, v0);
+    for z in mesh.zones.iter_mut() {
+        step::init_zone(z, &zmats[z.mat as usize], &ph, cell);
+    }
+    let l = mesh.layout;
+    let end_time = scene.end_time_s(mats[1].eos.c0_mps);
+    let interval = sv.output_interval_s;
+    let mut snaps_t: Vec<f64> = sv
+        .snapshot_times_s
+        .iter()
+        .copied()
+        .filter(|&t| t <= end_time)
+        .collect();
+    snaps_t.sort_by(f64::total_cmp);
+    snaps_t.dedup();
+    if snaps_t.len() < sv.snapshot_times_s.len() {
+        warnings.push("snapshot times after end_time_s were skipped".into());
+    }
+
+    let ncols = l.ncols();
+    let fs_row = l.free_surface_row();
+    let n_fs = if periodic { nx } else { nx + 1 };
+    let surface_x0: Vec<f64> = (0..n_fs).map(|i| mesh.nodes[fs_row * ncols + i].x).collect();
+    let surface_y0 = mesh.nodes[fs_row * ncols].y;
+    let fs_weights: Vec<f64> = (0..n_fs)
+        .map(|i| if !periodic && nx > 0 && (i == 0 || i == nx) { 0.5 } else { 1.0 })
+        .collect();
+    let wsum: f64 = fs_weights.iter().sum();
+
+    let e0 = energies(&mesh);
+    let mut contact_lost = 0.0;
+    let mut max_drift: f64 = 0.0;
+    let mut times = Vec::new();
+    let mut fs_data = Vec::new();
+    let mut ufs = Vec::new();
+    let mut snapshots = Vec::new();
+
+    let pb = if opts.show_progress {
+        let pb = ProgressBar::new(1000);
+        pb.set_style(
+            ProgressStyle::with_template("simulate [{elapsed_precise}] {bar:40} {percent:>3}% {msg}")
+                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        pb
+    } else {
+        ProgressBar::hidden()
+    };
+
+    let min_rows = (4096 / nx).max(1);
+    let mut t = 0.0f64;
+    let mut k_out = 0usize;
+    let mut k_snap = 0usize;
+    let mut dt_cfl = mesh.zones.iter().map(|z| z.dt).fold(f64::INFINITY, f64::min);
+    let mut s = Steps { prev: 0.0, next: 0.0 };
+    let mut base_prev = f64::INFINITY;
+    let mut steps = 0usize;
+    loop {
+        // Events at the current time, and the next event after it.
+        let tol = 1e-9 * interval;
+        let out_now = (t - k_out as f64 * interval).abs() <= tol;
+        let snap_now = snaps_t.get(k_snap).is_some_and(|&ts| (t - ts).abs() <= tol);
+        let finished = t >= end_time - tol;
+        let t_out = (k_out + usize::from(out_now)) as f64 * interval;
+        let t_snap = snaps_t
+            .get(k_snap + usize::from(snap_now))
+            .copied()
+            .unwrap_or(f64::INFINITY);
+        let t_event = t_out.min(t_snap).min(end_time);
+        let base = dt_cfl.min(1.2 * base_prev);
+        base_prev = base;
+        let rem = t_event - t;
+        let dt = if finished {
+            0.0
+        } else if rem <= base {
+            rem
+        } else if rem < 2.0 * base {
+            0.5 * rem
+        } else {
+            base
+        };
+        s.next = dt;
+        let landing = !finished && rem <= base;
+
+        // Node update (momentum), interface rows afterwards in sequence.
+        {
+            let zones = &mesh.zones;
+            let rf = l.interface_flyer_row();
+            mesh.nodes
+                .par_chunks_mut(ncols)
+                .with_min_len(min_rows)
+                .enumerate()
+                .for_each(|(r, row)| {
+                    if r != rf && r != rf + 1 {
+                        step::node_row(&l, zones, r, row, s);
+                    }
+                });
+            let (a, b) = mesh.nodes.split_at_mut((rf + 1) * ncols);
+            contact_lost += boundary::interface_rows(
+                &l,
+                zones,
+                &mut a[rf * ncols..],
+                &mut b[..ncols],
+                &mut mesh.bonded,
+                s,
+            );
+        }
+
+        // Outputs at t (node velocities centred at t, positions x^n = x^{n+1} − v dt).
+        if out_now {
+            times.push(t);
+            let mut sum = 0.0;
+            for i in 0..n_fs {
+                let n = &mesh.nodes[fs_row * ncols + i];
+                let xn = n.x - n.vx * s.next;
+                let yn = n.y - n.vy * s.next;
+                fs_data.extend_from_slice(&[n.vcy, n.vcx, yn - surface_y0, xn - surface_x0[i]]);
+                sum += fs_weights[i] * n.vcy;
+            }
+            ufs.push(sum / wsum);
+            let en = energies(&mesh);
+            if e0.kinetic > 0.0 {
+                let drift = (en.kinetic + en.internal + contact_lost - e0.kinetic) / e0.kinetic;
+                max_drift = max_drift.max(drift.abs());
+            }
+            k_out += 1;
+        }
+        if snap_now {
+            snapshots.push(output::snapshot(&mesh, t, s.next));
+            k_snap += 1;
+        }
+        if finished {
+            break;
+        }
+
+        // Zone update (stress, energy, forces) and the stable step.
+        {
+            let nodes = &mesh.nodes;
+            let zm = &zmats;
+            let res = mesh
+                .zones
+                .par_chunks_mut(nx)
+                .with_min_len(min_rows)
+                .enumerate()
+                .map(|(jz, row)| -> std::result::Result<f64, (usize, usize, step::ZoneFailure)> {
+                    let r = l.top_row(jz);
+                    let top = &nodes[r * ncols..(r + 1) * ncols];
+                    let bot = &nodes[(r + 1) * ncols..(r + 2) * ncols];
+                    let mut dtmin = f64::INFINITY;
+                    for (i, z) in row.iter_mut().enumerate() {
+                        let c = [&top[i], &top[i + 1], &bot[i + 1], &bot[i]];
+                        let xs = [c[0].x, c[1].x, c[2].x, c[3].x];
+                        let ys = [c[0].y, c[1].y, c[2].y, c[3].y];
+                        let vx = [c[0].vx, c[1].vx, c[2].vx, c[3].vx];
+                        let vy = [c[0].vy, c[1].vy, c[2].vy, c[3].vy];
+                        step::update_zone(z, xs, ys, vx, vy, dt, &zm[z.mat as usize], &ph)
+                            .map_err(|f| (i, jz, f))?;
+                        dtmin = dtmin.min(z.dt);
+                    }
+                    Ok(dtmin)
+                })
+                .try_reduce(|| f64::INFINITY, |a, b| Ok(a.min(b)));
+            match res {
+                Ok(d) => dt_cfl = d,
+                Err((i, jz, f)) => {
+                    let mat = &mats[mesh.zones[jz * nx + i].mat as usize].name;
+                    let (part, row) = if jz < nyf { ("flyer", jz) } else { ("target", jz - nyf) };
+                    return Err(Error::SimulationFailed {
+                        column: i,
+                        row,
+                        part: part.to_string(),
+                        time_s: t + dt,
+                        material: mat.clone(),
+                        reason: f.describe().to_string(),
+                    });
+                }
+            }
+        }
+        s.prev = dt;
+        t = if landing { t_event } else { t + dt };
+        steps += 1;
+        if steps % 50 == 0 {
+            pb.set_position((t / end_time * 1000.0) as u64);
+            pb.set_message(format!("t = {:.3} µs", t * 1e6));
+        }
+        if !(dt_cfl > 0.0 && dt_cfl.is_finite()) {
+            return Err(Error::invalid("solver time step", format!("collapsed to {dt_cfl} s at t = {t} s")));
+        }
+    }
+    pb.finish_and_clear();
+
+    let ef = energies(&mesh);
+    let drift = if e0.kinetic > 0.0 {
+        (ef.kinetic + ef.internal + contact_lost - e0.kinetic) / e0.kinetic
+    } else {
+        0.0
+    };
+    let run_time = started.elapsed().as_secs_f64();
+    let zones = mesh.zones.len();
+    let summary = RunSummary {
+        run_time_s: run_time,
+        steps,
+        mode: if two_d { "2d".into() } else { "column".into() },
+        nx,
+        flyer_rows: nyf,
+        target_rows: nyt,
+        cell_m: cell,
+        end_time_s: end_time,
+        threads,
+        grind_ns_per_zone_step: run_time * 1e9 / (zones as f64 * steps.max(1) as f64),
+        inclusions: centres.len(),
+        placed_volume_fraction: placed_fraction,
+        achieved_volume_fraction: achieved_fraction,
+        energy: EnergyBalance {
+            initial_j_per_m: e0.kinetic,
+            kinetic_j_per_m: ef.kinetic,
+            internal_j_per_m: ef.internal,
+            contact_dissipation_j_per_m: contact_lost,
+            drift_relative: drift,
+            max_abs_drift_relative: max_drift.max(drift.abs()),
+            initial_momentum: e0.momentum,
+            final_momentum: ef.momentum,
+        },
+        warnings,
+    };
+    Ok(SimulationResult {
+        times_s: times,
+        surface_nodes: n_fs,
+        surface_x0_m: surface_x0,
+        free_surface: fs_data,
+        ufs_mps: ufs,
+        snapshots,
+        inclusion_centres_m: centres,
+        inclusion_radius_m: inc_spec.map_or(0.0, |i| 0.5 * i.diameter_m),
+        materials: mats.iter().map(|m| m.name.clone()).collect(),
+        summary,
+    })
+}
+
+/// `shockdic simulate`: load the scene file, run it, write every output into `out_dir`.
+pub fn simulate_file(scene_path: &std::path::Path, out_dir: &std::path::Path, opts: &RunOptions) -> Result<RunSummary> {
+    let scene = Scene::load(scene_path)?;
+    let res = simulate(&scene, opts).map_err(|e| e.in_file(scene_path))?;
+    output::write(&res, out_dir, serde_json::Value::Null)?;
+    Ok(res.summary)
+}

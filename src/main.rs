@@ -7,7 +7,11 @@ use anyhow::Context;
 use clap::{Parser, Subcommand};
 
 #[derive(Parser)]
-#[command(name = "shockdic", version, about = "Stereo DIC and shock metrics for plate-impact experiments")]
+#[command(
+    name = "shockdic",
+    version,
+    about = "Stereo DIC and shock metrics for plate-impact experiments"
+)]
 struct Cli {
     /// Silence progress bars and timing lines.
     #[arg(long, global = true)]

@@ -45,7 +45,8 @@ pub fn interface_rows(
                 // Inelastic merge (first step, or after re-contact).
                 let vx = (mf * nf.vx + mt * nt.vx) / m;
                 let vy = (mf * nf.vy + mt * nt.vy) / m;
-                let ke0 = 0.5 * (mf * (nf.vx * nf.vx + nf.vy * nf.vy) + mt * (nt.vx * nt.vx + nt.vy * nt.vy));
+                let ke0 = 0.5
+                    * (mf * (nf.vx * nf.vx + nf.vy * nf.vy) + mt * (nt.vx * nt.vx + nt.vy * nt.vy));
                 lost += ke0 - 0.5 * m * (vx * vx + vy * vy);
                 nf.vx = vx;
                 nt.vx = vx;
@@ -77,7 +78,8 @@ pub fn interface_rows(
             let m = mf + mt;
             let vx = (mf * nf.vx + mt * nt.vx) / m;
             let vy = (mf * nf.vy + mt * nt.vy) / m;
-            let ke0 = 0.5 * (mf * (nf.vx * nf.vx + nf.vy * nf.vy) + mt * (nt.vx * nt.vx + nt.vy * nt.vy));
+            let ke0 =
+                0.5 * (mf * (nf.vx * nf.vx + nf.vy * nf.vy) + mt * (nt.vx * nt.vx + nt.vy * nt.vy));
             lost += ke0 - 0.5 * m * (vx * vx + vy * vy);
             let y = (mf * nf.y + mt * nt.y) / m;
             let x = (mf * nf.x + mt * nt.x) / m;

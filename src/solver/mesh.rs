@@ -187,7 +187,6 @@ impl Layout {
             None
         }
     }
-
 }
 
 impl Mesh {
@@ -272,6 +271,7 @@ impl Mesh {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

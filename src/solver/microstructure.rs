@@ -229,6 +229,7 @@ impl Grid {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -254,7 +255,11 @@ mod tests {
         // 20 µm zones resolve a 1 mm circle's area to well under 1 %.
         let inc = place(4e-3, 4e-3, 1e-3, 0.23, 0.0, 3).unwrap();
         let (_, f) = inc.zone_mask(200, 200, 20e-6);
-        assert!((f - inc.placed_fraction).abs() < 0.01, "{f} vs {}", inc.placed_fraction);
+        assert!(
+            (f - inc.placed_fraction).abs() < 0.01,
+            "{f} vs {}",
+            inc.placed_fraction
+        );
     }
 
     #[test]

@@ -48,12 +48,28 @@ pub struct RunOptions {
 }
 
 /// Columns of the free-surface record, per node and output time.
-pub const FREE_SURFACE_FIELDS: [&str; 4] = ["v_normal_mps", "v_transverse_mps", "u_normal_m", "u_transverse_m"];
+pub const FREE_SURFACE_FIELDS: [&str; 4] = [
+    "v_normal_mps",
+    "v_transverse_mps",
+    "u_normal_m",
+    "u_transverse_m",
+];
 
 /// Fields of a zone snapshot, per zone.
 pub const SNAPSHOT_FIELDS: [&str; 13] = [
-    "x_m", "y_m", "vx_mps", "vy_mps", "pressure_pa", "q_pa", "sxx_pa", "syy_pa", "sxy_pa",
-    "stress_yy_pa", "density_kgm3", "plastic_strain", "material",
+    "x_m",
+    "y_m",
+    "vx_mps",
+    "vy_mps",
+    "pressure_pa",
+    "q_pa",
+    "sxx_pa",
+    "syy_pa",
+    "sxy_pa",
+    "stress_yy_pa",
+    "density_kgm3",
+    "plastic_strain",
+    "material",
 ];
 
 /// A field snapshot of every zone at one time.
@@ -231,11 +247,22 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
     let nyf = ((scene.impact.flyer_thickness_m / cell).round() as usize).max(1);
     let nyt = ((scene.target.thickness_m / cell).round() as usize).max(1);
     for (what, want, got) in [
-        ("target.thickness_m", scene.target.thickness_m, nyt as f64 * cell),
-        ("impact.flyer_thickness_m", scene.impact.flyer_thickness_m, nyf as f64 * cell),
+        (
+            "target.thickness_m",
+            scene.target.thickness_m,
+            nyt as f64 * cell,
+        ),
+        (
+            "impact.flyer_thickness_m",
+            scene.impact.flyer_thickness_m,
+            nyf as f64 * cell,
+        ),
     ] {
         if (want - got).abs() > 1e-9 * want.max(1e-12) + 1e-3 * cell {
-            warnings.push(format!("{what} = {want} m rounded to {got} m ({} cells)", (got / cell).round()));
+            warnings.push(format!(
+                "{what} = {want} m rounded to {got} m ({} cells)",
+                (got / cell).round()
+            ));
         }
     }
     if two_d && (scene.target.width_m - nx as f64 * cell).abs() > 1e-3 * cell {
@@ -288,10 +315,18 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
     let ncols = l.ncols();
     let fs_row = l.free_surface_row();
     let n_fs = if periodic { nx } else { nx + 1 };
-    let surface_x0: Vec<f64> = (0..n_fs).map(|i| mesh.nodes[fs_row * ncols + i].x).collect();
+    let surface_x0: Vec<f64> = (0..n_fs)
+        .map(|i| mesh.nodes[fs_row * ncols + i].x)
+        .collect();
     let surface_y0 = mesh.nodes[fs_row * ncols].y;
     let fs_weights: Vec<f64> = (0..n_fs)
-        .map(|i| if !periodic && nx > 0 && (i == 0 || i == nx) { 0.5 } else { 1.0 })
+        .map(|i| {
+            if !periodic && nx > 0 && (i == 0 || i == nx) {
+                0.5
+            } else {
+                1.0
+            }
+        })
         .collect();
     let wsum: f64 = fs_weights.iter().sum();
 
@@ -306,8 +341,10 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
     let pb = if opts.show_progress {
         let pb = ProgressBar::new(1000);
         pb.set_style(
-            ProgressStyle::with_template("simulate [{elapsed_precise}] {bar:40} {percent:>3}% {msg}")
-                .unwrap_or_else(|_| ProgressStyle::default_bar()),
+            ProgressStyle::with_template(
+                "simulate [{elapsed_precise}] {bar:40} {percent:>3}% {msg}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
         );
         pb
     } else {
@@ -318,8 +355,15 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
     let mut t = 0.0f64;
     let mut k_out = 0usize;
     let mut k_snap = 0usize;
-    let mut dt_cfl = mesh.zones.iter().map(|z| z.dt).fold(f64::INFINITY, f64::min);
-    let mut s = Steps { prev: 0.0, next: 0.0 };
+    let mut dt_cfl = mesh
+        .zones
+        .iter()
+        .map(|z| z.dt)
+        .fold(f64::INFINITY, f64::min);
+    let mut s = Steps {
+        prev: 0.0,
+        next: 0.0,
+    };
     let mut base_prev = f64::INFINITY;
     let mut steps = 0usize;
     loop {
@@ -409,29 +453,35 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
                 .par_chunks_mut(nx)
                 .with_min_len(min_rows)
                 .enumerate()
-                .map(|(jz, row)| -> std::result::Result<f64, (usize, usize, step::ZoneFailure)> {
-                    let r = l.top_row(jz);
-                    let top = &nodes[r * ncols..(r + 1) * ncols];
-                    let bot = &nodes[(r + 1) * ncols..(r + 2) * ncols];
-                    let mut dtmin = f64::INFINITY;
-                    for (i, z) in row.iter_mut().enumerate() {
-                        let c = [&top[i], &top[i + 1], &bot[i + 1], &bot[i]];
-                        let xs = [c[0].x, c[1].x, c[2].x, c[3].x];
-                        let ys = [c[0].y, c[1].y, c[2].y, c[3].y];
-                        let vx = [c[0].vx, c[1].vx, c[2].vx, c[3].vx];
-                        let vy = [c[0].vy, c[1].vy, c[2].vy, c[3].vy];
-                        step::update_zone(z, xs, ys, vx, vy, dt, &zm[z.mat as usize], &ph)
-                            .map_err(|f| (i, jz, f))?;
-                        dtmin = dtmin.min(z.dt);
-                    }
-                    Ok(dtmin)
-                })
+                .map(
+                    |(jz, row)| -> std::result::Result<f64, (usize, usize, step::ZoneFailure)> {
+                        let r = l.top_row(jz);
+                        let top = &nodes[r * ncols..(r + 1) * ncols];
+                        let bot = &nodes[(r + 1) * ncols..(r + 2) * ncols];
+                        let mut dtmin = f64::INFINITY;
+                        for (i, z) in row.iter_mut().enumerate() {
+                            let c = [&top[i], &top[i + 1], &bot[i + 1], &bot[i]];
+                            let xs = [c[0].x, c[1].x, c[2].x, c[3].x];
+                            let ys = [c[0].y, c[1].y, c[2].y, c[3].y];
+                            let vx = [c[0].vx, c[1].vx, c[2].vx, c[3].vx];
+                            let vy = [c[0].vy, c[1].vy, c[2].vy, c[3].vy];
+                            step::update_zone(z, xs, ys, vx, vy, dt, &zm[z.mat as usize], &ph)
+                                .map_err(|f| (i, jz, f))?;
+                            dtmin = dtmin.min(z.dt);
+                        }
+                        Ok(dtmin)
+                    },
+                )
                 .try_reduce(|| f64::INFINITY, |a, b| Ok(a.min(b)));
             match res {
                 Ok(d) => dt_cfl = d,
                 Err((i, jz, f)) => {
                     let mat = &mats[mesh.zones[jz * nx + i].mat as usize].name;
-                    let (part, row) = if jz < nyf { ("flyer", jz) } else { ("target", jz - nyf) };
+                    let (part, row) = if jz < nyf {
+                        ("flyer", jz)
+                    } else {
+                        ("target", jz - nyf)
+                    };
                     return Err(Error::SimulationFailed {
                         column: i,
                         row,
@@ -451,7 +501,10 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
             pb.set_message(format!("t = {:.3} µs", t * 1e6));
         }
         if !(dt_cfl > 0.0 && dt_cfl.is_finite()) {
-            return Err(Error::invalid("solver time step", format!("collapsed to {dt_cfl} s at t = {t} s")));
+            return Err(Error::invalid(
+                "solver time step",
+                format!("collapsed to {dt_cfl} s at t = {t} s"),
+            ));
         }
     }
     pb.finish_and_clear();
@@ -505,7 +558,11 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
 }
 
 /// `shockdic simulate`: load the scene file, run it, write every output into `out_dir`.
-pub fn simulate_file(scene_path: &std::path::Path, out_dir: &std::path::Path, opts: &RunOptions) -> Result<RunSummary> {
+pub fn simulate_file(
+    scene_path: &std::path::Path,
+    out_dir: &std::path::Path,
+    opts: &RunOptions,
+) -> Result<RunSummary> {
     let scene = Scene::load(scene_path)?;
     let res = simulate(&scene, opts).map_err(|e| e.in_file(scene_path))?;
     output::write(&res, out_dir, serde_json::Value::Null)?;

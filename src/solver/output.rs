@@ -89,8 +89,14 @@ pub fn write(res: &SimulationResult, dir: &Path, metrics: serde_json::Value) -> 
     let fs = Array3::from_shape_vec((nt, res.surface_nodes, nf), res.free_surface.clone())
         .map_err(|e| Error::invalid("free-surface record", e.to_string()))?;
     npy(&dir.join("free_surface.npy"), &fs)?;
-    npy(&dir.join("free_surface_t.npy"), &Array1::from(res.times_s.clone()))?;
-    npy(&dir.join("free_surface_x0.npy"), &Array1::from(res.surface_x0_m.clone()))?;
+    npy(
+        &dir.join("free_surface_t.npy"),
+        &Array1::from(res.times_s.clone()),
+    )?;
+    npy(
+        &dir.join("free_surface_x0.npy"),
+        &Array1::from(res.surface_x0_m.clone()),
+    )?;
 
     let snapdir = dir.join("snapshots");
     if !res.snapshots.is_empty() {
@@ -112,7 +118,8 @@ pub fn write(res: &SimulationResult, dir: &Path, metrics: serde_json::Value) -> 
         });
         write_text(
             &snapdir.join("index.json"),
-            &serde_json::to_string_pretty(&idx).map_err(|e| Error::invalid("snapshot index", e.to_string()))?,
+            &serde_json::to_string_pretty(&idx)
+                .map_err(|e| Error::invalid("snapshot index", e.to_string()))?,
         )?;
     }
 
@@ -122,14 +129,19 @@ pub fn write(res: &SimulationResult, dir: &Path, metrics: serde_json::Value) -> 
     }
     write_text(&dir.join("inclusions.csv"), &inc)?;
 
-    let mut summary = serde_json::to_value(&res.summary).map_err(|e| Error::invalid("summary", e.to_string()))?;
+    let mut summary =
+        serde_json::to_value(&res.summary).map_err(|e| Error::invalid("summary", e.to_string()))?;
     if let Some(o) = summary.as_object_mut() {
-        o.insert("free_surface_fields".into(), serde_json::json!(FREE_SURFACE_FIELDS));
+        o.insert(
+            "free_surface_fields".into(),
+            serde_json::json!(FREE_SURFACE_FIELDS),
+        );
         o.insert("materials".into(), serde_json::json!(res.materials));
         o.insert("metrics".into(), metrics);
     }
     write_text(
         &dir.join("summary.json"),
-        &serde_json::to_string_pretty(&summary).map_err(|e| Error::invalid("summary", e.to_string()))?,
+        &serde_json::to_string_pretty(&summary)
+            .map_err(|e| Error::invalid("summary", e.to_string()))?,
     )
 }

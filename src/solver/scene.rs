@@ -178,7 +178,10 @@ fn positive(v: f64, what: &str) -> Result<()> {
     if v > 0.0 && v.is_finite() {
         Ok(())
     } else {
-        Err(Error::invalid(what, format!("must be a finite number > 0, got {v}")))
+        Err(Error::invalid(
+            what,
+            format!("must be a finite number > 0, got {v}"),
+        ))
     }
 }
 
@@ -194,8 +197,7 @@ impl Scene {
     /// Read and validate a scene file; errors name the file.
     pub fn load(path: &Path) -> Result<Scene> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let scene: Scene =
-            toml::from_str(&text).map_err(|e| Error::format(path, e.to_string()))?;
+        let scene: Scene = toml::from_str(&text).map_err(|e| Error::format(path, e.to_string()))?;
         scene.validate().map_err(|e| e.in_file(path))?;
         Ok(scene)
     }
@@ -204,7 +206,10 @@ impl Scene {
     pub fn validate(&self) -> Result<()> {
         positive(self.impact.flyer_thickness_m, "impact.flyer_thickness_m")?;
         if !(self.impact.velocity_mps.is_finite() && self.impact.velocity_mps >= 0.0) {
-            return Err(Error::invalid("impact.velocity_mps", "must be finite and >= 0"));
+            return Err(Error::invalid(
+                "impact.velocity_mps",
+                "must be finite and >= 0",
+            ));
         }
         positive(self.target.thickness_m, "target.thickness_m")?;
         positive(self.target.width_m, "target.width_m")?;
@@ -222,7 +227,10 @@ impl Scene {
         positive(s.output_interval_s, "solver.output_interval_s")?;
         for &t in &s.snapshot_times_s {
             if !(t.is_finite() && t >= 0.0) {
-                return Err(Error::invalid("solver.snapshot_times_s", format!("{t} is not a time >= 0")));
+                return Err(Error::invalid(
+                    "solver.snapshot_times_s",
+                    format!("{t} is not a time >= 0"),
+                ));
             }
         }
         for (v, n) in [
@@ -240,7 +248,10 @@ impl Scene {
             (self.target.thickness_m, "target.thickness_m"),
         ] {
             if cells(l) < 1.0 {
-                return Err(Error::invalid(n, format!("{l} m is thinner than one cell ({} m)", s.cell_m)));
+                return Err(Error::invalid(
+                    n,
+                    format!("{l} m is thinner than one cell ({} m)", s.cell_m),
+                ));
             }
         }
         if let Some(inc) = &self.target.inclusions {
@@ -252,7 +263,10 @@ impl Scene {
                 ));
             }
             if !(inc.min_gap_m.is_finite() && inc.min_gap_m >= 0.0) {
-                return Err(Error::invalid("target.inclusions.min_gap_m", "must be >= 0"));
+                return Err(Error::invalid(
+                    "target.inclusions.min_gap_m",
+                    "must be >= 0",
+                ));
             }
             if inc.diameter_m + inc.min_gap_m > self.target.width_m {
                 return Err(Error::invalid(
@@ -273,6 +287,7 @@ impl Scene {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -296,7 +311,9 @@ width_m = 1e-3
 
     #[test]
     fn renderer_sections_are_accepted_others_rejected() {
-        let ok = format!("{MIN}\n[cameras]\nfoo = 1\n[speckle]\nx = 2\n[motion]\n[frames]\n[calibration]\n");
+        let ok = format!(
+            "{MIN}\n[cameras]\nfoo = 1\n[speckle]\nx = 2\n[motion]\n[frames]\n[calibration]\n"
+        );
         assert!(Scene::from_toml_str(&ok).is_ok());
         let bad = format!("{MIN}\n[camera]\nfoo = 1\n");
         let e = Scene::from_toml_str(&bad).unwrap_err().to_string();

@@ -20,7 +20,8 @@
 //! - Deviatoric stress: hypoelastic Jaumann-rate update
 //!   `ṡ = 2G D' + W s − s W` (Wilkins 1964, eqs. for the rotation correction) with radial
 //!   return to the von Mises surface (Wilkins 1964; Simo & Hughes, *Computational
-//!   Inelasticity* 1998, box 3.2); `s_zz = −(s_xx + s_yy)` in plane strain.
+//!   Inelasticity* 1998, box 3.2), rate-dependent yield solved implicitly
+//!   ([`super::material::StrengthModel::return_map`]); `s_zz = −(s_xx + s_yy)`.
 //! - Energy: `e^{n+1} = e^n − (½(p^n + p^{n+1}) + q) ΔV + s̄:D dt/ρ̄`, solved exactly for
 //!   `e^{n+1}` because the Mie-Grüneisen pressure is linear in `e` (Wilkins 1964).
 //!   Pressures below `−spall_pa` are cut off, with the energy recomputed consistently.
@@ -74,7 +75,9 @@ impl ZoneFailure {
     /// Human-readable reason.
     pub fn describe(&self) -> &'static str {
         match self {
-            ZoneFailure::Inverted => "zone inverted (non-positive area or a corner turned inside out)",
+            ZoneFailure::Inverted => {
+                "zone inverted (non-positive area or a corner turned inside out)"
+            }
             ZoneFailure::NotFinite => "a non-finite value (NaN or infinity) appeared",
             ZoneFailure::EosRange => "compression beyond the Mie-Grüneisen range (η ≥ 0.95/S)",
         }
@@ -118,7 +121,12 @@ pub fn sound_and_dt(z: &mut Zone, m: &ZoneMaterial, ph: &Physics, lmin: f64, l: 
     let c2 = m.eos.bulk_sound_speed_sq(z.rho, z.e, z.p) + 4.0 / 3.0 * m.g / z.rho;
     let c = c2.sqrt();
     z.c = c;
-    let beta = ph.cl * c + if d < 0.0 { 2.0 * ph.cq * ph.cq * l * (-d) } else { 0.0 };
+    let beta = ph.cl * c
+        + if d < 0.0 {
+            2.0 * ph.cq * ph.cq * l * (-d)
+        } else {
+            0.0
+        };
     z.dt = ph.cfl * lmin / (beta + (beta * beta + c2).sqrt());
 }
 
@@ -130,6 +138,7 @@ pub fn init_zone(z: &mut Zone, m: &ZoneMaterial, ph: &Physics, cell_m: f64) {
 /// Advance one zone from `n` to `n+1` given its corner positions at `n+1` and
 /// velocities at `n+½`, then compute its corner forces for the next node update.
 #[inline]
+#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
 pub fn update_zone(
     z: &mut Zone,
     xn: [f64; 4],
@@ -148,8 +157,12 @@ pub fn update_zone(
         ym[a] = yn[a] - 0.5 * dt * vy[a];
     }
     let (bxm, bym, am) = bmatrix(&xm, &ym);
-    if !(am > 0.0) {
-        return Err(if am.is_finite() { ZoneFailure::Inverted } else { ZoneFailure::NotFinite });
+    if am.is_nan() || am <= 0.0 {
+        return Err(if am.is_finite() {
+            ZoneFailure::Inverted
+        } else {
+            ZoneFailure::NotFinite
+        });
     }
     let inv = 1.0 / am;
     let mut l = [0.0; 4]; // dvx/dx, dvx/dy, dvy/dx, dvy/dy
@@ -166,8 +179,12 @@ pub fn update_zone(
 
     // New geometry.
     let (bx, by, an) = bmatrix(&xn, &yn);
-    if !(an > 0.0) || !corners_convex(&xn, &yn) {
-        return Err(if an.is_finite() { ZoneFailure::Inverted } else { ZoneFailure::NotFinite });
+    if an.is_nan() || an <= 0.0 || !corners_convex(&xn, &yn) {
+        return Err(if an.is_finite() {
+            ZoneFailure::Inverted
+        } else {
+            ZoneFailure::NotFinite
+        });
     }
     let rho_old = z.rho;
     let rho_new = z.mass / an;
@@ -186,7 +203,7 @@ pub fn update_zone(
     let (mut sxx, mut syy, mut sxy) = (sxx0, syy0, sxy0);
     if m.g > 0.0 {
         let dm = d / 3.0;
-        let (dpx, dpy, dpz) = (dxx - dm, dyy - dm, -dm);
+        let (dpx, dpy) = (dxx - dm, dyy - dm);
         let g2 = 2.0 * m.g * dt;
         sxx = sxx0 + g2 * dpx + 2.0 * w * sxy0 * dt;
         syy = syy0 + g2 * dpy - 2.0 * w * sxy0 * dt;
@@ -194,18 +211,17 @@ pub fn update_zone(
         let szz = -(sxx + syy);
         let j2 = 1.5 * (sxx * sxx + syy * syy + szz * szz + 2.0 * sxy * sxy);
         let seq = j2.sqrt();
-        let rate = (2.0 / 3.0 * (dpx * dpx + dpy * dpy + dpz * dpz + 2.0 * dxy * dxy)).sqrt();
-        let y = m.strength.flow_stress(z.eps_p, rate);
-        if seq > y {
-            let f = if seq > 0.0 { y / seq } else { 0.0 };
+        let dep = m.strength.return_map(seq, z.eps_p, m.g, dt);
+        if dep > 0.0 {
+            let f = ((seq - 3.0 * m.g * dep) / seq).max(0.0);
             sxx *= f;
             syy *= f;
             sxy *= f;
-            z.eps_p += (seq - y) / (3.0 * m.g);
+            z.eps_p += dep;
         }
     }
-    let de_dev = dt / rho_mid
-        * (0.5 * (sxx + sxx0) * dxx + 0.5 * (syy + syy0) * dyy + (sxy + sxy0) * dxy);
+    let de_dev =
+        dt / rho_mid * (0.5 * (sxx + sxx0) * dxx + 0.5 * (syy + syy0) * dyy + (sxy + sxy0) * dxy);
     let de_hg = z.hg_power * dt / z.mass;
 
     // Energy and pressure (exact for p linear in e).

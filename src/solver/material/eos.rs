@@ -50,7 +50,7 @@ impl MieGruneisen {
     #[inline]
     pub fn linear_in_e(&self, rho: f64) -> Option<(f64, f64)> {
         let eta = 1.0 - self.rho0_kgm3 / rho;
-        if !(eta < self.eta_max()) {
+        if eta.is_nan() || eta >= self.eta_max() {
             return None;
         }
         let k0 = self.rho0_kgm3 * self.c0_mps * self.c0_mps;
@@ -105,6 +105,7 @@ impl MieGruneisen {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -156,6 +157,6 @@ mod tests {
     #[test]
     fn beyond_limit_compression_is_rejected() {
         let m = pmma();
-        assert!(m.linear_in_e(m.rho0_kgm3 / (1.0 - 0.99 / m.s), 0.0).is_none());
+        assert!(m.linear_in_e(m.rho0_kgm3 / (1.0 - 0.99 / m.s)).is_none());
     }
 }

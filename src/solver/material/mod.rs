@@ -79,20 +79,39 @@ impl Material {
             if ok {
                 Ok(())
             } else {
-                Err(Error::invalid(format!("material {n}: {field}"), msg.to_string()))
+                Err(Error::invalid(
+                    format!("material {n}: {field}"),
+                    msg.to_string(),
+                ))
             }
         };
-        check(e.rho0_kgm3 > 0.0 && e.rho0_kgm3.is_finite(), "density_kgm3", "must be > 0")?;
-        check(e.c0_mps > 0.0 && e.c0_mps.is_finite(), "c0_mps", "must be > 0")?;
+        check(
+            e.rho0_kgm3 > 0.0 && e.rho0_kgm3.is_finite(),
+            "density_kgm3",
+            "must be > 0",
+        )?;
+        check(
+            e.c0_mps > 0.0 && e.c0_mps.is_finite(),
+            "c0_mps",
+            "must be > 0",
+        )?;
         check(e.s >= 0.0 && e.s.is_finite(), "s", "must be >= 0")?;
-        check(e.gamma0 >= 0.0 && e.gamma0.is_finite(), "gruneisen", "must be >= 0")?;
+        check(
+            e.gamma0 >= 0.0 && e.gamma0.is_finite(),
+            "gruneisen",
+            "must be >= 0",
+        )?;
         check(e.b.is_finite(), "gruneisen_b", "must be finite")?;
         check(
             self.shear_modulus_pa >= 0.0 && self.shear_modulus_pa.is_finite(),
             "shear_modulus_pa",
             "must be >= 0",
         )?;
-        check(self.spall_pa >= 0.0 && self.spall_pa.is_finite(), "spall_pa", "must be >= 0")?;
+        check(
+            self.spall_pa >= 0.0 && self.spall_pa.is_finite(),
+            "spall_pa",
+            "must be >= 0",
+        )?;
         if !matches!(self.strength, StrengthModel::None) && self.shear_modulus_pa <= 0.0 {
             return Err(Error::invalid(
                 format!("material {n}"),
@@ -127,6 +146,7 @@ pub struct MaterialSpec {
     pub spall_pa: Option<f64>,
 }
 
+#[allow(clippy::too_many_arguments)]
 fn mat(
     name: &str,
     rho: f64,
@@ -267,7 +287,10 @@ pub fn resolve(name: &str, overrides: &BTreeMap<String, MaterialSpec>) -> Result
                 v.ok_or_else(|| {
                     Error::invalid(
                         format!("material {name}"),
-                        format!("not built in ({}), so `{f}` is required", BUILTIN_NAMES.join(", ")),
+                        format!(
+                            "not built in ({}), so `{f}` is required",
+                            BUILTIN_NAMES.join(", ")
+                        ),
                     )
                 })
             };
@@ -326,6 +349,7 @@ pub fn resolve(name: &str, overrides: &BTreeMap<String, MaterialSpec>) -> Result
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 

@@ -12,8 +12,13 @@
 //!   The study prints the exponent as `p`; the Cowper–Symonds law and ABAQUS's
 //!   implementation that the study used take `1/p`, which is what is coded here.
 //!
-//! `ε̇` is the effective (von Mises) total deviatoric strain rate of the zone,
-//! `sqrt(2/3 D':D')`, a common explicit-code simplification of the plastic rate.
+//! `ε̇` is the equivalent plastic strain rate. The radial return solves the consistency
+//! condition `σ_trial − 3G Δεp = Y(εp + Δεp, Δεp/Δt)` for the plastic increment
+//! (the elasto-viscoplastic return of Ponthot 2002, *Int. J. Plasticity* 18, 91, eqs.
+//! 40–45), see [`StrengthModel::return_map`]. Evaluating the rate term explicitly with
+//! the total or the lagged strain rate instead makes the rate-hardening feed back on
+//! itself and excites a growing mesh-scale shear mode behind the shock; the implicit
+//! scalar solve is unconditionally stable.
 
 use serde::{Deserialize, Serialize};
 
@@ -72,7 +77,12 @@ impl StrengthModel {
                 c,
                 ref_rate_per_s,
             } => {
-                let hard = a_pa + if b_pa != 0.0 { b_pa * eps_p.powf(n) } else { 0.0 };
+                let hard = a_pa
+                    + if b_pa != 0.0 {
+                        b_pa * eps_p.powf(n)
+                    } else {
+                        0.0
+                    };
                 let r = rate_per_s / ref_rate_per_s;
                 let rate = if r > 1.0 { 1.0 + c * r.ln() } else { 1.0 };
                 hard * rate
@@ -85,11 +95,106 @@ impl StrengthModel {
                 p,
                 ref_rate_per_s,
             } => {
-                let hard = a_pa + if b_pa != 0.0 { b_pa * eps_p.powf(n) } else { 0.0 };
+                let hard = a_pa
+                    + if b_pa != 0.0 {
+                        b_pa * eps_p.powf(n)
+                    } else {
+                        0.0
+                    };
                 let r = rate_per_s / (d * ref_rate_per_s);
                 hard * (1.0 + r.max(0.0).powf(1.0 / p))
             }
         }
+    }
+
+    /// Flow stress and its derivatives `(Y, ∂Y/∂εp, ∂Y/∂ε̇)`.
+    #[inline]
+    fn flow_and_slopes(&self, eps_p: f64, rate: f64) -> (f64, f64, f64) {
+        let hard_of = |a: f64, b: f64, n: f64| {
+            if b == 0.0 {
+                (a, 0.0)
+            } else {
+                let e = eps_p.max(1e-12);
+                (a + b * e.powf(n), b * n * e.powf(n - 1.0))
+            }
+        };
+        match *self {
+            StrengthModel::None => (0.0, 0.0, 0.0),
+            StrengthModel::ElasticPerfectlyPlastic { yield_pa } => (yield_pa, 0.0, 0.0),
+            StrengthModel::JohnsonCook {
+                a_pa,
+                b_pa,
+                n,
+                c,
+                ref_rate_per_s,
+            } => {
+                let (h, dh) = hard_of(a_pa, b_pa, n);
+                let r = rate / ref_rate_per_s;
+                let (f, df) = if r > 1.0 {
+                    (1.0 + c * r.ln(), c / rate)
+                } else {
+                    (1.0, 0.0)
+                };
+                (h * f, dh * f, h * df)
+            }
+            StrengthModel::CowperSymonds {
+                a_pa,
+                b_pa,
+                n,
+                d,
+                p,
+                ref_rate_per_s,
+            } => {
+                let (h, dh) = hard_of(a_pa, b_pa, n);
+                let k = d * ref_rate_per_s;
+                let r = (rate / k).max(0.0);
+                let f = 1.0 + r.powf(1.0 / p);
+                let df = if r > 0.0 {
+                    r.powf(1.0 / p - 1.0) / (p * k)
+                } else {
+                    0.0
+                };
+                (h * f, dh * f, h * df)
+            }
+        }
+    }
+
+    /// Plastic increment `Δεp ≥ 0` that returns a trial stress `seq_trial` (von Mises,
+    /// Pa) to the rate-dependent yield surface over a step `dt`, for shear modulus `g`:
+    /// the root of `seq_trial − 3GΔ − Y(εp + Δ, Δ/dt)`, which decreases monotonically in Δ.
+    /// Safeguarded Newton inside a shrinking bracket; returns 0 when the trial is elastic.
+    pub fn return_map(&self, seq_trial: f64, eps_p: f64, g: f64, dt: f64) -> f64 {
+        let y0 = self.flow_stress(eps_p, 0.0);
+        if seq_trial <= y0 || g <= 0.0 {
+            return 0.0;
+        }
+        let f = |d: f64| {
+            let (y, dye, dyr) = self.flow_and_slopes(eps_p + d, d / dt);
+            (seq_trial - 3.0 * g * d - y, -3.0 * g - dye - dyr / dt)
+        };
+        let (mut lo, mut hi) = (0.0, (seq_trial - y0) / (3.0 * g));
+        let mut d = hi;
+        for _ in 0..60 {
+            let (r, dr) = f(d);
+            if r.abs() <= 1e-10 * seq_trial {
+                return d;
+            }
+            if r > 0.0 {
+                lo = d;
+            } else {
+                hi = d;
+            }
+            let newton = d - r / dr;
+            d = if dr < 0.0 && newton > lo && newton < hi {
+                newton
+            } else {
+                0.5 * (lo + hi)
+            };
+            if hi - lo <= 1e-14 * hi {
+                return d;
+            }
+        }
+        d
     }
 
     /// Flow stress at zero plastic strain and a quasi-static rate.
@@ -99,7 +204,12 @@ impl StrengthModel {
 
     /// Check the parameters; `what` names the material in the message.
     pub fn validate(&self, what: &str) -> crate::Result<()> {
-        let bad = |m: &str| Err(crate::Error::invalid(format!("strength of {what}"), m.to_string()));
+        let bad = |m: &str| {
+            Err(crate::Error::invalid(
+                format!("strength of {what}"),
+                m.to_string(),
+            ))
+        };
         let finite_nonneg = |v: f64| v.is_finite() && v >= 0.0;
         match *self {
             StrengthModel::None => Ok(()),
@@ -117,7 +227,11 @@ impl StrengthModel {
                 c,
                 ref_rate_per_s,
             } => {
-                if !(finite_nonneg(a_pa) && finite_nonneg(b_pa) && finite_nonneg(n) && finite_nonneg(c)) {
+                if !(finite_nonneg(a_pa)
+                    && finite_nonneg(b_pa)
+                    && finite_nonneg(n)
+                    && finite_nonneg(c))
+                {
                     bad("a_pa, b_pa, n and c must be finite and >= 0")
                 } else if !(ref_rate_per_s > 0.0 && ref_rate_per_s.is_finite()) {
                     bad("ref_rate_per_s must be > 0")
@@ -135,7 +249,12 @@ impl StrengthModel {
             } => {
                 if !(finite_nonneg(a_pa) && finite_nonneg(b_pa) && finite_nonneg(n)) {
                     bad("a_pa, b_pa and n must be finite and >= 0")
-                } else if !(d > 0.0 && p > 0.0 && ref_rate_per_s > 0.0) || !(d.is_finite() && p.is_finite()) {
+                } else if !(d > 0.0
+                    && p > 0.0
+                    && ref_rate_per_s > 0.0
+                    && d.is_finite()
+                    && p.is_finite())
+                {
                     bad("d, p and ref_rate_per_s must be finite and > 0")
                 } else {
                     Ok(())
@@ -146,6 +265,7 @@ impl StrengthModel {
 }
 
 #[cfg(test)]
+#[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
 
@@ -177,6 +297,23 @@ mod tests {
         };
         let hand = (250e6 + 100e6 * 0.2f64.powf(0.24)) * (1.0 + (2e6f64 / 5e5).sqrt());
         assert!((m.flow_stress(0.2, 2e6) - hand).abs() < 1.0);
+    }
+
+    #[test]
+    fn return_map_satisfies_consistency() {
+        let m = StrengthModel::JohnsonCook {
+            a_pa: 546e6,
+            b_pa: 678e6,
+            n: 0.71,
+            c: 0.024,
+            ref_rate_per_s: 1.0,
+        };
+        let (g, dt, eps) = (26.9e9, 1e-9, 0.01);
+        let trial = 1.5e9;
+        let d = m.return_map(trial, eps, g, dt);
+        let resid = trial - 3.0 * g * d - m.flow_stress(eps + d, d / dt);
+        assert!(d > 0.0 && resid.abs() < 1e-6 * trial, "d {d} resid {resid}");
+        assert_eq!(m.return_map(100e6, eps, g, dt), 0.0);
     }
 
     #[test]

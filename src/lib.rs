@@ -38,6 +38,7 @@ pub mod error;
 pub mod io;
 pub mod kinematics;
 pub mod metrics;
+pub mod solver;
 pub mod synthetic;
 
 pub use error::{Error, Result};

@@ -70,6 +70,9 @@ enum Command {
     },
     /// Calibrate one or two cameras from dot-grid images (DIR/cam0/*.tif, DIR/cam1/*.tif).
     Calibrate(CalibrateArgs),
+    /// Run the 2-D shock solver on a scene file (plate impact) and write the free-surface
+    /// record, snapshots and a summary.
+    Simulate(SimulateArgs),
     /// Us–up and power-law fits across several experiments.
     Fit {
         /// CSV with columns name, up_mps, shock_velocity_mps, stress_pa, rise_time_s,
@@ -163,10 +166,44 @@ fn calibrate(a: CalibrateArgs, quiet: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
+#[derive(clap::Args)]
+struct SimulateArgs {
+    /// Scene file (TOML).
+    scene: PathBuf,
+    /// Output folder (created).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Worker threads (overrides `solver.threads`; 0 = all cores).
+    #[arg(long)]
+    threads: Option<usize>,
+}
+
+fn simulate(a: SimulateArgs, quiet: bool) -> anyhow::Result<()> {
+    let opts = shockdic::solver::RunOptions {
+        show_progress: !quiet,
+        threads: a.threads,
+    };
+    let s = shockdic::solver::simulate_file(&a.scene, &a.output, &opts)
+        .with_context(|| format!("simulate {}", a.scene.display()))?;
+    if !quiet {
+        eprintln!(
+            "simulated {:.2} µs in {} steps ({:.1} s, {:.0} ns/zone-step); energy drift {:.3e}; results in {}",
+            s.end_time_s * 1e6,
+            s.steps,
+            s.run_time_s,
+            s.grind_ns_per_zone_step,
+            s.energy.drift_relative,
+            a.output.display()
+        );
+    }
+    Ok(())
+}
+
 fn run(cli: Cli) -> anyhow::Result<()> {
     let quiet = cli.quiet;
     match cli.command {
         Command::Calibrate(a) => calibrate(a, quiet),
+        Command::Simulate(a) => simulate(a, quiet),
         Command::Spline {
             input,
             output,

@@ -33,9 +33,13 @@
 #![warn(missing_docs)]
 #![warn(clippy::unwrap_used)]
 
+pub mod calibration;
 pub mod correlation;
 pub mod error;
 pub mod io;
+pub mod kinematics;
+pub mod metrics;
+pub mod solver;
 pub mod synthetic;
 
 pub use error::{Error, Result};

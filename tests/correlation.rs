@@ -556,3 +556,79 @@ fn bad_input_is_an_error_not_a_panic() {
     c.mask = Some(vec![true; 10]);
     assert!(correlate(&a, &a, &c).is_err());
 }
+
+/// Quantisation to 16-bit integers in the TIFF costs < 1/√12 grey level of noise: 0.01 px is
+/// several times the resulting random error for a 21 px subset.
+const CLI_TOL_PX: f64 = 0.01;
+
+#[test]
+fn cli_correlate_writes_the_fixed_format() {
+    use assert_cmd::Command;
+    let dir = tempfile::tempdir().expect("tempdir");
+    let (w, h) = (90, 80);
+    let pat = pattern(w, h, 91);
+    let (ut, vt) = (2.3, -1.2);
+    let ref_path = dir.path().join("ref.tif");
+    let def_path = dir.path().join("def.tif");
+    let out = dir.path().join("field.csv");
+    shockdic::io::write_frame_tiff(&ref_path, &pat.render_translated(w, h, 0.0, 0.0))
+        .expect("write ref");
+    shockdic::io::write_frame_tiff(&def_path, &pat.render_translated(w, h, ut, vt))
+        .expect("write def");
+    Command::cargo_bin("shockdic")
+        .expect("binary")
+        .args(["--quiet", "correlate"])
+        .arg(&ref_path)
+        .arg(&def_path)
+        .args([
+            "--subset",
+            "21",
+            "--step",
+            "5",
+            "--roi",
+            "15,18,60,60",
+            "-o",
+        ])
+        .arg(&out)
+        .assert()
+        .success();
+    let text = std::fs::read_to_string(&out).expect("csv");
+    let mut lines = text.lines();
+    let header = lines.next().expect("header");
+    assert!(header.starts_with("x,y,u,v,cc,"), "header {header}");
+    let cols: Vec<&str> = header.split(',').collect();
+    let status_col = cols
+        .iter()
+        .position(|c| *c == "status")
+        .expect("status column");
+    let mut n = 0;
+    for line in lines {
+        let f: Vec<&str> = line.split(',').collect();
+        assert_eq!(f.len(), cols.len());
+        assert_eq!(f[status_col], "converged", "{line}");
+        let u: f64 = f[2].parse().expect("u");
+        let v: f64 = f[3].parse().expect("v");
+        assert!(
+            (u - ut).abs() < CLI_TOL_PX && (v - vt).abs() < CLI_TOL_PX,
+            "{line}"
+        );
+        n += 1;
+    }
+    // ROI 15..60 × 18..60 at step 5: 10 × 9 points.
+    assert_eq!(n, 90);
+
+    // A deformed frame of another size is bad input: exit code 2 and the file is named.
+    let small = dir.path().join("small.tif");
+    shockdic::io::write_frame_tiff(&small, &pat.render_translated(60, 50, 0.0, 0.0))
+        .expect("write small");
+    Command::cargo_bin("shockdic")
+        .expect("binary")
+        .args(["--quiet", "correlate"])
+        .arg(&ref_path)
+        .arg(&small)
+        .arg("-o")
+        .arg(dir.path().join("bad.csv"))
+        .assert()
+        .code(2)
+        .stderr(predicates::str::contains("small.tif"));
+}

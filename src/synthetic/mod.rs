@@ -1,5 +1,5 @@
-//! Synthetic test data with known truth: images rendered from analytic patterns.
-//!
-//! Used by tests, benchmarks and demos only; the measuring stages never import it.
+//! Synthetic images with known truth, for tests, benches and the demo. The measuring side
+//! (calibration, correlation, triangulation, …) never imports this module.
 
+pub mod dots;
 pub mod speckle;

@@ -8,8 +8,12 @@
 //! doi:10.1109/78.193221, eqs. (2.5)–(2.8); initialisation as in Thévenaz, Blu & Unser 2000,
 //! "Interpolation revisited", IEEE TMI 19(7), 739–758, doi:10.1109/42.875199, Appendix.
 //!
-//! Coefficients are computed once per frame (in `f64`, stored as `f32`) and padded by mirror
-//! symmetry so that evaluation has no boundary branches.
+//! Coefficients are computed once per frame (in `f64`) with mirror-symmetric extension, then
+//! turned into a look-up table of the bicubic polynomial of every pixel cell,
+//! `I(x₀ + t_x, y₀ + t_y) = Σ a_qp t_y^q t_x^p` with `a = Mᵀ C M` (`C` the 4×4 coefficient block,
+//! `M` the B-spline basis matrix) — the "interpolation coefficient look-up table" of Pan, Li &
+//! Tong 2013 (doi:10.1007/s11340-013-9717-6, §2.3). A sample then reads 16 contiguous `f32` and
+//! costs two Horner schemes; the table (64 bytes per pixel) is built once per deformed frame.
 
 use super::Interpolator;
 use crate::io::Frame;
@@ -22,24 +26,19 @@ const PAD: usize = 2;
 pub struct BSpline3 {
     width: usize,
     height: usize,
-    stride: usize,
-    coef: Vec<f32>,
+    /// Cells per row: `width + 1` (cell `ci` spans `x ∈ [ci − 1, ci)`).
+    cells_x: usize,
+    /// 16 polynomial coefficients per cell, `a[q·4 + p]` of `t_y^q t_x^p`.
+    lut: Vec<f32>,
 }
 
-/// The four cubic B-spline weights of the nodes `⌊x⌋ − 1 … ⌊x⌋ + 2` for `t = x − ⌊x⌋`.
-#[inline(always)]
-pub(crate) fn weights(t: f32) -> [f32; 4] {
-    let t2 = t * t;
-    let t3 = t2 * t;
-    let s = 1.0 - t;
-    const SIXTH: f32 = 1.0 / 6.0;
-    [
-        s * s * s * SIXTH,
-        (4.0 - 6.0 * t2 + 3.0 * t3) * SIXTH,
-        (1.0 + 3.0 * (t + t2 - t3)) * SIXTH,
-        t3 * SIXTH,
-    ]
-}
+/// B-spline basis as polynomials: weight of node `c` is `Σ_p BASIS[c][p] t^p`.
+const BASIS: [[f64; 4]; 4] = [
+    [1.0 / 6.0, -3.0 / 6.0, 3.0 / 6.0, -1.0 / 6.0],
+    [4.0 / 6.0, 0.0, -6.0 / 6.0, 3.0 / 6.0],
+    [1.0 / 6.0, 3.0 / 6.0, 3.0 / 6.0, -3.0 / 6.0],
+    [0.0, 0.0, 0.0, 1.0 / 6.0],
+];
 
 impl BSpline3 {
     /// Prefilter a frame into B-spline coefficients.
@@ -65,27 +64,76 @@ impl BSpline3 {
         }
         let stride = w + 2 * PAD;
         let rows = h + 2 * PAD;
-        let mut coef = vec![0.0f32; stride * rows];
+        let mut coef = vec![0.0f64; stride * rows];
         for pj in 0..rows {
             let j = mirror(pj as isize - PAD as isize, h);
             for pi in 0..stride {
                 let i = mirror(pi as isize - PAD as isize, w);
-                coef[pj * stride + pi] = c[j * w + i] as f32;
+                coef[pj * stride + pi] = c[j * w + i];
+            }
+        }
+        // Cell (ci, cj) covers nodes ci − 2 … ci + 1 (image columns), i.e. padded ci … ci + 3.
+        let cells_x = w + 1;
+        let cells_y = h + 1;
+        let mut lut = vec![0.0f32; cells_x * cells_y * 16];
+        for cj in 0..cells_y {
+            for ci in 0..cells_x {
+                let mut blk = [[0.0f64; 4]; 4];
+                for (r, row) in blk.iter_mut().enumerate() {
+                    let k = (cj + r) * stride + ci;
+                    row.copy_from_slice(&coef[k..k + 4]);
+                }
+                // t = Cᵀ-side: u[r][p] = Σ_c C[r][c] M[c][p]; a[q][p] = Σ_r M[r][q] u[r][p].
+                let mut u = [[0.0f64; 4]; 4];
+                for r in 0..4 {
+                    for p in 0..4 {
+                        u[r][p] = (0..4).map(|c| blk[r][c] * BASIS[c][p]).sum();
+                    }
+                }
+                let o = (cj * cells_x + ci) * 16;
+                for q in 0..4 {
+                    for p in 0..4 {
+                        let a: f64 = (0..4).map(|r| BASIS[r][q] * u[r][p]).sum();
+                        lut[o + q * 4 + p] = a as f32;
+                    }
+                }
             }
         }
         BSpline3 {
             width: w,
             height: h,
-            stride,
-            coef,
+            cells_x,
+            lut,
         }
     }
 
+    /// The 16 coefficients of the cell holding `(x, y)` and the offsets `(t_x, t_y)` in it.
+    /// Requires `x, y ≥ −½` (then `x + 1 > 0` and truncation is the floor, with no libm call).
     #[inline(always)]
-    fn c(&self, pi: usize, pj: usize) -> f32 {
-        self.coef[pj * self.stride + pi]
+    fn cell(&self, x: f64, y: f64) -> ([f32; 16], f32, f32) {
+        let xs = x + 1.0;
+        let ys = y + 1.0;
+        let ci = xs as usize;
+        let cj = ys as usize;
+        let o = (cj * self.cells_x + ci) * 16;
+        let s = &self.lut[o..o + 16];
+        let mut a = [0.0f32; 16];
+        a.copy_from_slice(s);
+        (a, (xs - ci as f64) as f32, (ys - cj as f64) as f32)
     }
 }
+
+/// `Σ a_qp t_y^q t_x^p` by Horner in t_y (four lanes at once) then in t_x.
+#[inline(always)]
+fn eval(a: &[f32; 16], tx: f32, ty: f32) -> f32 {
+    let mut v = [0.0f32; 4];
+    for p in 0..4 {
+        v[p] = a[p] + ty * (a[4 + p] + ty * (a[8 + p] + ty * a[12 + p]));
+    }
+    v[0] + tx * (v[1] + tx * (v[2] + tx * v[3]))
+}
+
+impl BSpline3 {}
 
 /// Whole-sample mirror index into `0..n`.
 fn mirror(k: isize, n: usize) -> usize {
@@ -153,53 +201,22 @@ impl Interpolator for BSpline3 {
 
     #[inline]
     fn value(&self, x: f64, y: f64) -> f32 {
-        let xf = x.floor();
-        let yf = y.floor();
-        let wx = weights((x - xf) as f32);
-        let wy = weights((y - yf) as f32);
-        // Padded index of node ⌊x⌋ − 1 is ⌊x⌋ − 1 + PAD.
-        let base = (yf as isize + PAD as isize - 1) as usize * self.stride
-            + (xf as isize + PAD as isize - 1) as usize;
-        let mut acc = 0.0f32;
-        for (r, wyr) in wy.iter().enumerate() {
-            let k = base + r * self.stride;
-            let row = &self.coef[k..k + 4];
-            acc += wyr * (wx[0] * row[0] + wx[1] * row[1] + wx[2] * row[2] + wx[3] * row[3]);
-        }
-        acc
+        let (a, tx, ty) = self.cell(x, y);
+        eval(&a, tx, ty)
     }
 
     fn sample_line(&self, x0: f64, y0: f64, dx: f64, dy: f64, out: &mut [f32]) {
-        let stride = self.stride;
-        let coef = self.coef.as_slice();
         for (k, o) in out.iter_mut().enumerate() {
             let t = k as f64;
-            let x = x0 + t * dx;
-            let y = y0 + t * dy;
-            let xf = x.floor();
-            let yf = y.floor();
-            let wx = weights((x - xf) as f32);
-            let wy = weights((y - yf) as f32);
-            let base = (yf as isize + PAD as isize - 1) as usize * stride
-                + (xf as isize + PAD as isize - 1) as usize;
-            let block = &coef[base..base + 3 * stride + 4];
-            let mut acc = 0.0f32;
-            for (r, wyr) in wy.iter().enumerate() {
-                let row = &block[r * stride..r * stride + 4];
-                acc += wyr * (wx[0] * row[0] + wx[1] * row[1] + wx[2] * row[2] + wx[3] * row[3]);
-            }
-            *o = acc;
+            let (a, tx, ty) = self.cell(x0 + t * dx, y0 + t * dy);
+            *o = eval(&a, tx, ty);
         }
     }
 
     fn gradient_at_node(&self, i: usize, j: usize) -> [f32; 2] {
-        // At a node the weights are (1, 4, 1)/6 and the derivative weights (−1, 0, 1)/2.
-        let (pi, pj) = (i + PAD, j + PAD);
-        let sx = |pj: usize| 0.5 * (self.c(pi + 1, pj) - self.c(pi - 1, pj));
-        let sy = |pi: usize| 0.5 * (self.c(pi, pj + 1) - self.c(pi, pj - 1));
-        let gx = (sx(pj - 1) + 4.0 * sx(pj) + sx(pj + 1)) / 6.0;
-        let gy = (sy(pi - 1) + 4.0 * sy(pi) + sy(pi + 1)) / 6.0;
-        [gx, gy]
+        // At a node t = 0: the value is a₀₀, ∂/∂x = a₀₁, ∂/∂y = a₁₀ of cell (i + 1, j + 1).
+        let o = ((j + 1) * self.cells_x + i + 1) * 16;
+        [self.lut[o + 1], self.lut[o + 4]]
     }
 }
 

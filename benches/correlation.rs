@@ -1,0 +1,40 @@
+//! Throughput of the correlation engine: subset 21 px, step 1 px, on a 400×250 rendered pair,
+//! with 1 and 2 threads. Criterion reports points/s (the "elements" throughput); the iterations
+//! per point and the valid fraction are printed once.
+
+use std::hint::black_box;
+
+use criterion::{criterion_group, criterion_main, Criterion, Throughput};
+use shockdic::correlation::{correlate, CorrelationConfig};
+use shockdic::synthetic::speckle::{add_noise, SpeckleConfig, SpecklePattern};
+
+fn bench(c: &mut Criterion) {
+    let (w, h) = (400, 250);
+    let pat = SpecklePattern::new(w, h, &SpeckleConfig::default()).expect("pattern");
+    let mut reference = pat.render_translated(w, h, 0.0, 0.0);
+    // A mild affine field: 2.3 px, −1.1 px plus 0.2 % and 0.1 % strain.
+    let mut deformed = pat.render_mapped(w, h, 3, |x, y| ((x - 2.3) / 1.002, (y + 1.1) / 1.001));
+    add_noise(&mut reference, 1.0, 1);
+    add_noise(&mut deformed, 1.0, 2);
+    let mut cfg = CorrelationConfig::default();
+    let probe = correlate(&reference, &deformed, &cfg).expect("correlate");
+    let points = probe.points.len();
+    eprintln!(
+        "correlation bench: {points} points, {:.2} % valid, {:.3} IC-GN iterations per valid point",
+        100.0 * probe.valid_count() as f64 / points as f64,
+        probe.mean_iterations()
+    );
+    let mut g = c.benchmark_group("correlate_400x250_subset21_step1");
+    g.throughput(Throughput::Elements(points as u64));
+    g.sample_size(10);
+    for threads in [1usize, 2] {
+        cfg.threads = threads;
+        g.bench_function(format!("threads_{threads}"), |b| {
+            b.iter(|| black_box(correlate(&reference, &deformed, &cfg).expect("correlate")))
+        });
+    }
+    g.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

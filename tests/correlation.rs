@@ -632,3 +632,125 @@ fn cli_correlate_writes_the_fixed_format() {
         .code(2)
         .stderr(predicates::str::contains("small.tif"));
 }
+
+/// Stereo-like matching: tens of px of disparity plus a perspective distortion. An affine
+/// subset cannot follow the homography's curvature exactly; over 21 px its second-order
+/// terms here are below 0.005 px.
+const STEREO_TOL_PX: f64 = 0.01;
+
+#[test]
+fn stereo_disparity_with_perspective_is_matched() {
+    let (w, h) = (160, 110);
+    let pat = pattern(w, h, 101);
+    let reference = pat.render_translated(w, h, 0.0, 0.0);
+    // cam1 = homography of cam0: 32 px disparity, slight foreshortening and keystone.
+    let hm = [[0.985, 0.01, 32.0], [-0.008, 1.0, 1.5], [6e-5, -2e-5, 1.0]];
+    let fwd = move |x: f64, y: f64| {
+        let d = hm[2][0] * x + hm[2][1] * y + hm[2][2];
+        (
+            (hm[0][0] * x + hm[0][1] * y + hm[0][2]) / d,
+            (hm[1][0] * x + hm[1][1] * y + hm[1][2]) / d,
+        )
+    };
+    // Inverse homography by Newton on fwd (2×2 finite-difference Jacobian).
+    let inv = move |x: f64, y: f64| {
+        let (mut a, mut b) = (x - 32.0, y);
+        for _ in 0..20 {
+            let (fx, fy) = fwd(a, b);
+            let e = 1e-6;
+            let (ax, ay) = fwd(a + e, b);
+            let (bx, by) = fwd(a, b + e);
+            let j = [
+                [(ax - fx) / e, (bx - fx) / e],
+                [(ay - fy) / e, (by - fy) / e],
+            ];
+            let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
+            let (rx, ry) = (x - fx, y - fy);
+            a += (j[1][1] * rx - j[0][1] * ry) / det;
+            b += (-j[1][0] * rx + j[0][0] * ry) / det;
+        }
+        (a, b)
+    };
+    let cam1 = pat.render_mapped(w, h, 4, inv);
+    let mut c = cfg(21, 4);
+    c.search_px = 40;
+    // Centres whose cam1 subset stays in the frame.
+    c.roi = Some(Roi {
+        x0: 13,
+        y0: 15,
+        x1: w - 1 - 13 - 36,
+        y1: h - 1 - 15,
+    });
+    let field = correlate(&reference, &cam1, &c).expect("correlate");
+    let frac = field.valid_count() as f64 / field.points.len() as f64;
+    let mut max_err: f64 = 0.0;
+    for p in valid(&field) {
+        let (xt, yt) = fwd(p.x, p.y);
+        max_err = max_err
+            .max((p.x + p.u - xt).abs())
+            .max((p.y + p.v - yt).abs());
+    }
+    eprintln!(
+        "stereo: {:.1} % valid, max error {max_err:.5} px",
+        100.0 * frac
+    );
+    assert!(frac > MIN_VALID_FRACTION, "valid {frac}");
+    assert!(max_err < STEREO_TOL_PX, "max error {max_err}");
+}
+
+/// Subsets whose last unmasked columns sample within the B-spline's reach (~3 px of prefilter
+/// ringing) of a foreign pattern.
+const MASK_EDGE_TOL_PX: f64 = 0.02;
+
+#[test]
+fn masked_pixels_are_left_out() {
+    let (w, h) = (100, 80);
+    let pat = pattern(w, h, 111);
+    let reference = pat.render_translated(w, h, 0.0, 0.0);
+    let mut def = pat.render_translated(w, h, 0.6, 0.3);
+    // Where the mask excludes the reference (x ≥ 60) the deformed frame shows something else
+    // (an unrelated pattern, as debris would), from 3 px on so that the unmasked pixels
+    // (warped to x < 60.6) see true texture.
+    let debris = pattern(w, h, 112).render_translated(w, h, 0.0, 0.0);
+    for y in 0..h {
+        for x in 63..w {
+            def.data[y * w + x] = debris.data[y * w + x];
+        }
+    }
+    let mut mask = vec![true; w * h];
+    for y in 0..h {
+        for x in 60..w {
+            mask[y * w + x] = false;
+        }
+    }
+    let mut c = cfg(21, 3);
+    c.mask = Some(mask);
+    let field = correlate(&reference, &def, &c).expect("correlate");
+    let mut seen_masked = 0;
+    for p in &field.points {
+        if p.x >= 60.0 {
+            assert_eq!(p.status, PointStatus::Masked, "({}, {})", p.x, p.y);
+            seen_masked += 1;
+        } else if p.x < 57.0 {
+            // For x ≥ 50 the subset reaches into the masked part, but only its unmasked pixels
+            // count; without the mask these subsets would match debris.
+            assert!(p.status.is_valid(), "({}, {}) {}", p.x, p.y, p.status);
+            // Near the edge of the debris the B-spline of the deformed frame mixes both
+            // patterns over its ~3 px reach: a looser bound there.
+            let tol = if p.x < 47.0 {
+                TRANSLATION_TOL_PX
+            } else {
+                MASK_EDGE_TOL_PX
+            };
+            assert!(
+                (p.u - 0.6).abs() < tol && (p.v - 0.3).abs() < tol,
+                "({}, {}) u {} v {}",
+                p.x,
+                p.y,
+                p.u,
+                p.v
+            );
+        }
+    }
+    assert!(seen_masked > 0);
+}

@@ -278,6 +278,23 @@ mod tests {
     }
 
     #[test]
+    fn node_gradient_is_the_model_derivative() {
+        let fr = frame(20, 16, |x, y| {
+            80.0 + 30.0 * (0.9 * x + 0.2 * y).sin() + 3.0 * x * y
+        });
+        let b = BSpline3::new(&fr);
+        let e = 1e-2;
+        for (i, j) in [(3, 4), (10, 8), (17, 12)] {
+            let (x, y) = (i as f64, j as f64);
+            let fx = (b.value(x + e, y) - b.value(x - e, y)) as f64 / (2.0 * e);
+            let fy = (b.value(x, y + e) - b.value(x, y - e)) as f64 / (2.0 * e);
+            let [gx, gy] = b.gradient_at_node(i, j);
+            // O(e²) truncation plus f32 rounding of values ~100 over 2e.
+            assert!((gx as f64 - fx).abs() < 2e-2 && (gy as f64 - fy).abs() < 2e-2);
+        }
+    }
+
+    #[test]
     fn mirror_indexing() {
         assert_eq!(mirror(-1, 5), 1);
         assert_eq!(mirror(-2, 5), 2);

@@ -108,19 +108,28 @@ impl BSpline3 {
     }
 
     /// The 16 coefficients of the cell holding `(x, y)` and the offsets `(t_x, t_y)` in it.
-    /// Requires `x, y ≥ −½` (then `x + 1 > 0` and truncation is the floor, with no libm call).
+    /// Requires `x, y ≥ −½`.
     #[inline(always)]
     fn cell(&self, x: f64, y: f64) -> ([f32; 16], f32, f32) {
-        let xs = x + 1.0;
-        let ys = y + 1.0;
-        let ci = xs as usize;
-        let cj = ys as usize;
+        let (ci, tx) = split(x + 1.0);
+        let (cj, ty) = split(y + 1.0);
         let o = (cj * self.cells_x + ci) * 16;
         let s = &self.lut[o..o + 16];
         let mut a = [0.0f32; 16];
         a.copy_from_slice(s);
-        (a, (xs - ci as f64) as f32, (ys - cj as f64) as f32)
+        (a, tx as f32, ty as f32)
     }
+}
+
+/// Integer and fractional part of `v ≥ ½` without a libm `floor` or a saturating cast:
+/// adding 1.5·2⁵² rounds `v − ½` to an integer in the low mantissa bits. At an exact integer
+/// this may return `(⌊v⌋ − 1, 1)`, which evaluates identically (the spline is C² across cells).
+#[inline(always)]
+fn split(v: f64) -> (usize, f64) {
+    const MAGIC: f64 = 6_755_399_441_055_744.0;
+    let r = (v - 0.5) + MAGIC;
+    let i = r.to_bits().wrapping_sub(MAGIC.to_bits()) as usize;
+    (i, v - (r - MAGIC))
 }
 
 /// `Σ a_qp t_y^q t_x^p` by Horner in t_y (four lanes at once) then in t_x.
@@ -132,8 +141,6 @@ fn eval(a: &[f32; 16], tx: f32, ty: f32) -> f32 {
     }
     v[0] + tx * (v[1] + tx * (v[2] + tx * v[3]))
 }
-
-impl BSpline3 {}
 
 /// Whole-sample mirror index into `0..n`.
 fn mirror(k: isize, n: usize) -> usize {

@@ -51,6 +51,8 @@ impl Interpolator for Bilinear {
     }
     #[inline]
     fn value(&self, x: f64, y: f64) -> f32 {
+        let x = x.clamp(-0.5, self.width as f64 - 0.5 - 1e-9);
+        let y = y.clamp(-0.5, self.height as f64 - 0.5 - 1e-9);
         let xf = x.floor();
         let yf = y.floor();
         let tx = (x - xf) as f32;

@@ -208,6 +208,9 @@ impl Interpolator for BSpline3 {
 
     #[inline]
     fn value(&self, x: f64, y: f64) -> f32 {
+        // Clamped to the modelled area, so a stray point cannot index outside the table.
+        let x = x.clamp(-0.5, self.width as f64 - 0.5 - 1e-9);
+        let y = y.clamp(-0.5, self.height as f64 - 0.5 - 1e-9);
         let (a, tx, ty) = self.cell(x, y);
         eval(&a, tx, ty)
     }

@@ -23,10 +23,12 @@ pub trait Interpolator: Send + Sync {
     fn width(&self) -> usize;
     /// Height of the modelled frame, px.
     fn height(&self) -> usize;
-    /// Interpolated grey level at `(x, y)`, which must lie inside the frame.
+    /// Interpolated grey level at `(x, y)`; points outside the modelled area are clamped onto
+    /// its edge.
     fn value(&self, x: f64, y: f64) -> f32;
     /// Sample along a line: `out[k] = value(x0 + k·dx, y0 + k·dy)`. All points must lie inside
-    /// the frame. This is the hot loop of the correlation.
+    /// `[−½, width − ½) × [−½, height − ½)` (the caller checks; this is the hot loop of the
+    /// correlation and does not clamp; a point outside panics on an index).
     fn sample_line(&self, x0: f64, y0: f64, dx: f64, dy: f64, out: &mut [f32]) {
         for (k, o) in out.iter_mut().enumerate() {
             let t = k as f64;

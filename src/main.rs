@@ -195,6 +195,13 @@ struct CorrelateArgs {
     /// Worker threads (0 = all cores).
     #[arg(long, default_value_t = 0)]
     threads: usize,
+    /// Stereo: REF is cam0, DEF is cam1 of this calib.json; matches farther than
+    /// --epipolar-px from their epipolar line are flagged off_epipolar.
+    #[arg(long)]
+    calib: Option<PathBuf>,
+    /// Largest allowed epipolar distance with --calib, px.
+    #[arg(long, default_value_t = 0.5)]
+    epipolar_px: f64,
     /// Output CSV.
     #[arg(short = 'o', long = "output")]
     output: PathBuf,
@@ -220,8 +227,19 @@ fn correlate(a: CorrelateArgs, quiet: bool) -> anyhow::Result<()> {
         progress: !quiet,
         ..CorrelationConfig::default()
     };
+    let stereo = match &a.calib {
+        None => None,
+        Some(path) => {
+            let c = shockdic::calibration::CalibrationFile::load(path)?;
+            let pose = c
+                .stereo_pose()
+                .map_err(|e| e.in_file(path))?
+                .with_context(|| format!("{}: not a stereo calibration", path.display()))?;
+            Some((c.cameras[0], c.cameras[1], pose))
+        }
+    };
     let t0 = std::time::Instant::now();
-    let field = correlate(&reference, &deformed, &cfg).with_context(|| {
+    let mut field = correlate(&reference, &deformed, &cfg).with_context(|| {
         format!(
             "correlating {} against {}",
             a.deformed.display(),
@@ -229,6 +247,21 @@ fn correlate(a: CorrelateArgs, quiet: bool) -> anyhow::Result<()> {
         )
     })?;
     let secs = t0.elapsed().as_secs_f64();
+    if let Some((cam0, cam1, pose)) = stereo {
+        let rep = shockdic::correlation::epipolar::epipolar_check(
+            &mut field,
+            &cam0,
+            &cam1,
+            &pose,
+            a.epipolar_px,
+        )?;
+        if !quiet {
+            eprintln!(
+                "epipolar check: {} of {} matches off by more than {} px; RMS distance of the rest {:.3} px",
+                rep.flagged, rep.checked, a.epipolar_px, rep.rms_px
+            );
+        }
+    }
     field.write_csv(&a.output)?;
     if !quiet {
         let n = field.points.len();

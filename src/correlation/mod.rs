@@ -8,7 +8,8 @@
 //! cross-correlation at seed points and reliability-guided propagation ([`initial`]); in a
 //! frame sequence the previous frame's solution seeds the next ([`correlate_from`],
 //! [`correlate_sequence`]). Every point carries a [`PointStatus`]; failed points have NaN
-//! displacements.
+//! displacements. Stereo matches (cam0 → cam1 reference frames) can be checked against a
+//! calibration's epipolar geometry ([`epipolar::epipolar_check`]).
 //!
 //! Conventions: pixel centres at integer coordinates, origin top-left, x right, y down. A
 //! point's `(x, y)` is its subset centre in the reference frame; `(u, v)` moves it to
@@ -19,6 +20,7 @@
 //! accumulation of the update; nothing is allocated per point.
 
 pub mod criterion;
+pub mod epipolar;
 pub mod icgn;
 pub mod initial;
 pub mod interp;

@@ -25,6 +25,9 @@ pub enum PointStatus {
     /// No initial guess: no neighbour solved it and the FFT-CC seeds failed.
     #[default]
     NoInitialGuess,
+    /// A stereo match farther from its epipolar line than allowed
+    /// ([`super::epipolar::epipolar_check`]).
+    OffEpipolar,
 }
 
 impl PointStatus {
@@ -43,6 +46,7 @@ impl PointStatus {
             PointStatus::LowCorrelation => "low_correlation",
             PointStatus::Masked => "masked",
             PointStatus::NoInitialGuess => "no_initial_guess",
+            PointStatus::OffEpipolar => "off_epipolar",
         }
     }
 
@@ -56,6 +60,7 @@ impl PointStatus {
             PointStatus::LowCorrelation,
             PointStatus::Masked,
             PointStatus::NoInitialGuess,
+            PointStatus::OffEpipolar,
         ]
         .into_iter()
         .find(|st| st.as_str() == s)

@@ -15,9 +15,14 @@
 //! point's `(x, y)` is its subset centre in the reference frame; `(u, v)` moves it to
 //! `(x + u, y + v)` in the deformed frame.
 //!
-//! Cost per point (subset n px): one `O(n)` pass to set up the reference subset and its Hessian,
-//! then per IC-GN iteration one pass of n B-spline evaluations (16 taps each) fused with the
-//! accumulation of the update; nothing is allocated per point.
+//! Cost per point (subset n px): one `O(n)` pass to set up the reference subset and its Hessian
+//! (18 gradient moments), then per IC-GN iteration one pass of n B-spline evaluations fused
+//! with the accumulation of the update; nothing is allocated per point. The B-spline is a
+//! per-cell polynomial table built once per deformed frame, so a sample is 16 contiguous
+//! `f32` and two Horner schemes. What bounds the speed (profiled, subset 21, step 1): the
+//! samples, ~60 % of the time (≈ 2 iterations × 441 samples per point, compute-bound — the
+//! table of one tile stays in L2), then the per-point subset setup, ~20 %. About half of the
+//! samples only confirm convergence (the neighbour's solution is already within the noise).
 
 pub mod criterion;
 pub mod epipolar;

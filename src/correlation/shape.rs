@@ -140,6 +140,25 @@ mod tests {
         assert!((a - ea).abs() < 1e-12 && (b - eb).abs() < 1e-12);
     }
 
+    proptest::proptest! {
+        /// `(w ∘ d⁻¹) ∘ d = w` for random warps and updates.
+        #[test]
+        fn compose_inverse_round_trip(
+            p in proptest::array::uniform6(-0.2f64..0.2),
+            q in proptest::array::uniform6(-0.05f64..0.05),
+            x in -10.0f64..10.0,
+            y in -10.0f64..10.0,
+        ) {
+            let w = Warp { p };
+            let d = Warp { p: q };
+            let r = w.compose_inverse(&d).expect("regular");
+            let (dx, dy) = d.apply(x, y);
+            let (a, b) = r.apply(dx, dy);
+            let (ea, eb) = w.apply(x, y);
+            proptest::prop_assert!((a - ea).abs() < 1e-10 && (b - eb).abs() < 1e-10);
+        }
+    }
+
     #[test]
     fn shifted_moves_along_the_gradient() {
         let w = Warp {

@@ -304,6 +304,21 @@ mod tests {
         }
     }
 
+    proptest::proptest! {
+        /// The model is continuous across cell borders and agrees with `sample_line`.
+        #[test]
+        fn continuous_across_cells(x in 0.5f64..30.0, y in 0.5f64..20.0, e in 1e-7f64..1e-5) {
+            let fr = frame(33, 23, |x, y| 90.0 + 40.0 * (0.7 * x).sin() * (0.5 * y + 0.3).cos());
+            let b = BSpline3::new(&fr);
+            let xi = x.floor();
+            let (l, r) = (b.value(xi - e, y), b.value(xi + e, y));
+            proptest::prop_assert!((l - r).abs() < 1e-3, "{l} vs {r} at x = {xi}");
+            let mut out = [0.0f32; 2];
+            b.sample_line(x, y, 0.37, -0.11, &mut out);
+            proptest::prop_assert!((out[1] - b.value(x + 0.37, y - 0.11)).abs() < 1e-4);
+        }
+    }
+
     #[test]
     fn mirror_indexing() {
         assert_eq!(mirror(-1, 5), 1);

@@ -192,6 +192,9 @@ struct CorrelateArgs {
     /// Minimum ZNCC of a valid point.
     #[arg(long, default_value_t = 0.9)]
     min_cc: f64,
+    /// Image noise σ, grey levels, for the low-texture test (default: estimated from REF).
+    #[arg(long)]
+    noise_sigma: Option<f64>,
     /// Worker threads (0 = all cores).
     #[arg(long, default_value_t = 0)]
     threads: usize,
@@ -223,6 +226,7 @@ fn correlate(a: CorrelateArgs, quiet: bool) -> anyhow::Result<()> {
         roi,
         search_px: a.search,
         min_cc: a.min_cc,
+        noise_sigma: a.noise_sigma,
         threads: a.threads,
         progress: !quiet,
         ..CorrelationConfig::default()

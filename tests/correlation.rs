@@ -754,3 +754,42 @@ fn masked_pixels_are_left_out() {
     }
     assert!(seen_masked > 0);
 }
+
+#[test]
+fn sequence_motion_may_outgrow_the_search_radius() {
+    // 14 px per frame (beyond IC-GN's reach from the previous frame's solution), 42 px in
+    // total (beyond ±search_px = 32 around zero): the FFT-CC seeds search around the
+    // previous solution.
+    let (w, h) = (170, 80);
+    let pat = SpecklePattern::new(
+        w,
+        h,
+        &SpeckleConfig {
+            seed: 121,
+            margin_px: 60.0,
+            ..SpeckleConfig::default()
+        },
+    )
+    .expect("pattern");
+    let reference = pat.render_translated(w, h, 0.0, 0.0);
+    let shifts = [(14.2, 0.5), (28.4, 1.0), (42.6, 1.5)];
+    let frames: Vec<Frame> = shifts
+        .iter()
+        .map(|&(u, v)| pat.render_translated(w, h, u, v))
+        .collect();
+    let mut c = cfg(21, 4);
+    c.roi = Some(Roi {
+        x0: 13,
+        y0: 13,
+        x1: w - 1 - 13 - 44,
+        y1: h - 1 - 13 - 2,
+    });
+    let fields = correlate_sequence(&reference, &frames, &c).expect("sequence");
+    for (f, &(u, v)) in fields.iter().zip(&shifts) {
+        let frac = f.valid_count() as f64 / f.points.len() as f64;
+        assert!(frac > MIN_VALID_FRACTION, "shift {u}: valid {frac}");
+        for p in valid(f) {
+            assert!((p.u - u).abs() < TRANSLATION_TOL_PX && (p.v - v).abs() < TRANSLATION_TOL_PX);
+        }
+    }
+}

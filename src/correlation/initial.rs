@@ -115,13 +115,15 @@ impl FftCc {
     }
 
     /// Best integer-plus-parabola shift of the subset centred on `(cx, cy)` of `reference`
-    /// within ±search px in `deformed`; `None` if no shift keeps the subset inside.
+    /// within ±search px of the shift `centre` in `deformed`; `None` if no shift keeps the
+    /// subset inside.
     pub fn search(
         &mut self,
         reference: &ReferenceImage,
         deformed: &Frame,
         cx: usize,
         cy: usize,
+        centre: (isize, isize),
     ) -> Option<FftPeak> {
         let (s, r, n) = (self.size, self.search, self.n);
         let half = s / 2;
@@ -159,8 +161,8 @@ impl FftCc {
             return None;
         }
         // Window of the deformed frame; τ' = τ + r.
-        let ox = cx as isize - half as isize - r as isize;
-        let oy = cy as isize - half as isize - r as isize;
+        let ox = cx as isize - half as isize - r as isize + centre.0;
+        let oy = cy as isize - half as isize - r as isize + centre.1;
         self.d.fill(Complex::default());
         for j in 0..wsz {
             for i in 0..wsz {
@@ -251,8 +253,8 @@ impl FftCc {
         let dx = fit(at(bi_ - 1, bj_), bc, at(bi_ + 1, bj_));
         let dy = fit(at(bi_, bj_ - 1), bc, at(bi_, bj_ + 1));
         Some(FftPeak {
-            u: bi as f64 - r as f64 + dx,
-            v: bj as f64 - r as f64 + dy,
+            u: bi as f64 - r as f64 + dx + centre.0 as f64,
+            v: bj as f64 - r as f64 + dy + centre.1 as f64,
             cc: bc,
         })
     }
@@ -308,14 +310,11 @@ pub(crate) fn propagate_tile(
     let mut heap = BinaryHeap::new();
     for (k, p) in preset.into_iter().enumerate() {
         if let Some(p) = p {
-            let fixed = !matches!(
-                p.status,
-                PointStatus::Diverged | PointStatus::LowCorrelation | PointStatus::NoInitialGuess
-            );
+            // Valid presets are final and start the flood; failed ones are provisional.
             if p.status.is_valid() {
                 heap.push(Ready { cc: p.cc, idx: k });
+                done[k] = true;
             }
-            done[k] = fixed;
             res[k] = p;
         }
     }
@@ -446,7 +445,8 @@ pub(crate) fn fft_guess(
     deformed: &Frame,
     cx: usize,
     cy: usize,
+    centre: (isize, isize),
 ) -> Option<Warp> {
-    fft.search(reference, deformed, cx, cy)
+    fft.search(reference, deformed, cx, cy, centre)
         .map(|p| Warp::translation(p.u, p.v))
 }

@@ -403,6 +403,9 @@ pub(crate) struct Context<'a> {
     settings: IcgnSettings,
     min_cc: f64,
     min_texture: f64,
+    /// A previous field seeding this one, and its mean valid displacement (rounded).
+    prior: Option<&'a Field>,
+    prior_centre: (isize, isize),
 }
 
 /// Object-safe bridge to the monomorphised IC-GN (one vtable call per point, not per pixel).
@@ -491,7 +494,15 @@ impl Context<'_> {
     /// Solve grid point `(gi, gj)` from an FFT-CC guess.
     pub(crate) fn solve_seed(&self, gi: usize, gj: usize, sc: &mut Scratch) -> PointResult {
         let (cx, cy) = self.centre(gi, gj);
-        match initial::fft_guess(&mut sc.fft, self.reference, self.deformed, cx, cy) {
+        // Search around the prior solution of this point, else the prior field's mean.
+        let centre = self
+            .prior
+            .and_then(|f| f.points.get(gj * self.grid.nx + gi))
+            .filter(|p| p.status.is_valid())
+            .map_or(self.prior_centre, |p| {
+                (p.u.round() as isize, p.v.round() as isize)
+            });
+        match initial::fft_guess(&mut sc.fft, self.reference, self.deformed, cx, cy, centre) {
             Some(g) => self.solve_point(gi, gj, g, sc),
             None => PointResult::failed(PointStatus::NoInitialGuess),
         }
@@ -508,7 +519,8 @@ pub fn correlate(reference: &Frame, deformed: &Frame, cfg: &CorrelationConfig) -
 
 /// Correlate `deformed` against `reference`, seeding every point from `previous` (a field of
 /// the same grid, typically the preceding frame of a sequence). Points whose seeded solve fails
-/// are retried by propagation from valid neighbours, then from FFT-CC seeds.
+/// are retried by propagation from valid neighbours, then from FFT-CC seeds searched around the
+/// previous solution (so the motion may grow beyond `search_px` over a sequence).
 pub fn correlate_from(
     reference: &Frame,
     deformed: &Frame,
@@ -662,6 +674,20 @@ fn run(
             },
             min_cc: cfg.min_cc,
             min_texture: cfg.min_texture_snr * sigma * sigma,
+            prior: previous,
+            prior_centre: previous.map_or((0, 0), |f| {
+                let (mut su, mut sv, mut n) = (0.0, 0.0, 0.0);
+                for p in f.points.iter().filter(|p| p.status.is_valid()) {
+                    su += p.u;
+                    sv += p.v;
+                    n += 1.0;
+                }
+                if n > 0.0 {
+                    ((su / n).round() as isize, (sv / n).round() as isize)
+                } else {
+                    (0, 0)
+                }
+            }),
         };
         run_grid(&ctx, cfg, previous)
     };

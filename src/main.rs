@@ -73,6 +73,8 @@ enum Command {
     /// Run the 2-D shock solver on a scene file (plate impact) and write the free-surface
     /// record, snapshots and a summary.
     Simulate(SimulateArgs),
+    /// Render a synthetic experiment (frame stacks, calibration views, truth) from a scene.
+    Synth(SynthArgs),
     /// Us–up and power-law fits across several experiments.
     Fit {
         /// CSV with columns name, up_mps, shock_velocity_mps, stress_pa, rise_time_s,
@@ -199,11 +201,48 @@ fn simulate(a: SimulateArgs, quiet: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
+#[derive(clap::Args)]
+struct SynthArgs {
+    /// Scene file (TOML).
+    scene: PathBuf,
+    /// Output folder (created).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Format of the truth fields: npy (folder) or h5 (needs the hdf5 feature).
+    #[arg(long, default_value = "npy")]
+    format: String,
+}
+
+fn synth(a: SynthArgs, quiet: bool) -> anyhow::Result<()> {
+    let format: shockdic::io::bundle::BundleFormat = a.format.parse()?;
+    let opts = shockdic::synthetic::experiment::SynthOptions {
+        show_progress: !quiet,
+        format,
+    };
+    let s = shockdic::synthetic::experiment::synth_file(&a.scene, &a.output, &opts)
+        .with_context(|| format!("synth {}", a.scene.display()))?;
+    if !quiet {
+        eprintln!(
+            "synth: {} camera(s) × {} frames rendered in {:.1} s, {} calibration views, fx {:.0} px at {:.3} m{}; results in {}",
+            s.cameras,
+            s.frames,
+            s.render_time_s,
+            s.calibration_views,
+            s.fx_px,
+            s.distance_m,
+            if s.solver { ", motion from the solver" } else { "" },
+            a.output.display()
+        );
+    }
+    Ok(())
+}
+
 fn run(cli: Cli) -> anyhow::Result<()> {
     let quiet = cli.quiet;
     match cli.command {
         Command::Calibrate(a) => calibrate(a, quiet),
         Command::Simulate(a) => simulate(a, quiet),
+        Command::Synth(a) => synth(a, quiet),
         Command::Spline {
             input,
             output,

@@ -1,0 +1,630 @@
+//! Motion of the rear free surface: the displacement `U, V, W` and velocity `Vx, Vy, Vz` of
+//! every material point `(x, y)` of the surface (specimen frame, metres; z is the surface
+//! normal towards the cameras) at time `t`.
+//!
+//! Sources ([`MotionSection::source`]):
+//! - `rigid`: constant velocity from `start_s` on, `U = v · max(t − start, 0)`;
+//! - `plane_wave`: a shock arriving at the free surface with an erf velocity profile,
+//!   `Vz = H Φ((t − t_m(x, y))/s)`, whose 10 % point is at `t_a(x, y) = arrival_time_s +
+//!   δ(x, y)` and whose 10–90 time is `rise_time_s = 2·1.2816 s`; δ is a smooth random field
+//!   of RMS `arrival_spread_s` (a bicubic B-spline surface on a lattice of spacing
+//!   `correlation_length_m` with seeded Gaussian coefficients, so it is smooth, exact and
+//!   cheap to evaluate); optional transverse velocity `(Vx, Vy) = (τx, τy)(x, y) Φ(…)` with
+//!   random smooth `τ` of RMS `transverse_rms_mps` per component. The displacement is the
+//!   exact time integral, `W = H s (z Φ(z) + φ(z))`, `z = (t − t_m)/s`;
+//! - `sinusoid`: one displacement component `A sin(2π ξ/λ + φ0)` along `x` or `y`, growing
+//!   linearly from 0 at `start_s` to `A` at `start_s + duration_s`;
+//! - `solver`: the free-surface history of the 2-D solver, extruded along y (the solver's
+//!   plane-strain section is the x–z plane; every y sees the same section): linear in x
+//!   between surface nodes (periodic across the width) and linear in time between outputs
+//!   (≤ 10 ns apart).
+//!
+//! The renderer needs the motion relative to the reference (frame 0) time; [`Motion`] gives
+//! absolute values and [`Motion::relative`] subtracts the reference.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+
+/// Φ⁻¹(0.9): the 10 % and 90 % points of an erf rise lie ±Z90·s from its centre.
+pub const Z90: f64 = 1.281_551_565_544_600_4;
+
+/// `[motion]` of a scene file.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MotionSection {
+    /// `"rigid"`, `"plane_wave"`, `"sinusoid"` or `"solver"`.
+    pub source: String,
+    /// rigid: velocity `[vx, vy, vz]`, m/s.
+    #[serde(default)]
+    pub velocity_mps: Option<[f64; 3]>,
+    /// rigid and sinusoid: time the motion starts, s (default: the first frame time).
+    #[serde(default)]
+    pub start_s: Option<f64>,
+    /// plane_wave: plateau free-surface velocity H, m/s.
+    #[serde(default)]
+    pub plateau_mps: Option<f64>,
+    /// plane_wave: mean arrival (10 %) time, s.
+    #[serde(default)]
+    pub arrival_time_s: Option<f64>,
+    /// plane_wave: 10–90 rise time, s.
+    #[serde(default)]
+    pub rise_time_s: Option<f64>,
+    /// plane_wave: RMS of the arrival-time field, s (default 0: a planar wave).
+    #[serde(default)]
+    pub arrival_spread_s: f64,
+    /// plane_wave: lattice spacing of the random fields, m (default 1 mm, the bead size).
+    #[serde(default)]
+    pub correlation_length_m: Option<f64>,
+    /// plane_wave: RMS of each transverse velocity component on the plateau, m/s.
+    #[serde(default)]
+    pub transverse_rms_mps: f64,
+    /// plane_wave: seed of the random fields.
+    #[serde(default)]
+    pub seed: u64,
+    /// sinusoid: which component moves, `"x"`, `"y"` or `"z"`.
+    #[serde(default)]
+    pub component: Option<String>,
+    /// sinusoid: along which in-plane axis the phase varies, `"x"` or `"y"` (default x).
+    #[serde(default)]
+    pub along: Option<String>,
+    /// sinusoid: amplitude, m.
+    #[serde(default)]
+    pub amplitude_m: Option<f64>,
+    /// sinusoid: wavelength, m.
+    #[serde(default)]
+    pub wavelength_m: Option<f64>,
+    /// sinusoid: phase, rad.
+    #[serde(default)]
+    pub phase_rad: f64,
+    /// sinusoid: time over which the amplitude grows from 0 to A, s (default: all frames).
+    #[serde(default)]
+    pub duration_s: Option<f64>,
+}
+
+/// A smooth random scalar field: a bicubic B-spline surface with seeded N(0, 1)
+/// coefficients on a square lattice, scaled to unit RMS (on average over the plane).
+#[derive(Debug, Clone, PartialEq)]
+pub struct SmoothField {
+    spacing: f64,
+    x0: f64,
+    y0: f64,
+    nx: usize,
+    ny: usize,
+    coef: Vec<f64>,
+    scale: f64,
+}
+
+/// Uniform cubic B-spline basis weights for the fractional position `u ∈ [0, 1)`.
+fn bspline_weights(u: f64) -> [f64; 4] {
+    let u2 = u * u;
+    let u3 = u2 * u;
+    [
+        (1.0 - u).powi(3) / 6.0,
+        (3.0 * u3 - 6.0 * u2 + 4.0) / 6.0,
+        (-3.0 * u3 + 3.0 * u2 + 3.0 * u + 1.0) / 6.0,
+        u3 / 6.0,
+    ]
+}
+
+impl SmoothField {
+    /// A field covering `[x_min, x_max] × [y_min, y_max]` (m) with lattice `spacing` (m).
+    pub fn new(bounds: [f64; 4], spacing: f64, seed: u64) -> Result<Self> {
+        use rand::SeedableRng;
+        use rand_distr::{Distribution, StandardNormal};
+        if !(spacing.is_finite() && spacing > 0.0) {
+            return Err(Error::invalid(
+                "correlation_length_m",
+                format!("must be > 0, got {spacing}"),
+            ));
+        }
+        let [xa, xb, ya, yb] = bounds;
+        let x0 = xa - 2.0 * spacing;
+        let y0 = ya - 2.0 * spacing;
+        let nx = ((xb - x0) / spacing).ceil() as usize + 4;
+        let ny = ((yb - y0) / spacing).ceil() as usize + 4;
+        if nx * ny > 50_000_000 {
+            return Err(Error::invalid(
+                "correlation_length_m",
+                format!(
+                    "{spacing} m is too small for a field of {:.3} × {:.3} m",
+                    xb - xa,
+                    yb - ya
+                ),
+            ));
+        }
+        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
+        let coef = (0..nx * ny)
+            .map(|_| StandardNormal.sample(&mut rng))
+            .collect();
+        // Mean over a cell of Σ_i B3(u − i)² is ∫B3² = 151/315 per dimension.
+        let var = (151.0f64 / 315.0).powi(2);
+        Ok(SmoothField {
+            spacing,
+            x0,
+            y0,
+            nx,
+            ny,
+            coef,
+            scale: 1.0 / var.sqrt(),
+        })
+    }
+
+    /// The field's value at `(x, y)` (points outside the lattice are clamped to its edge).
+    pub fn value(&self, x: f64, y: f64) -> f64 {
+        let gx = ((x - self.x0) / self.spacing).clamp(1.0, (self.nx - 3) as f64 - 1e-9);
+        let gy = ((y - self.y0) / self.spacing).clamp(1.0, (self.ny - 3) as f64 - 1e-9);
+        let (ix, iy) = (gx.floor() as usize, gy.floor() as usize);
+        let wx = bspline_weights(gx - ix as f64);
+        let wy = bspline_weights(gy - iy as f64);
+        let mut s = 0.0;
+        for (j, wyj) in wy.iter().enumerate() {
+            let row = (iy + j - 1) * self.nx + ix - 1;
+            let c = &self.coef[row..row + 4];
+            s += wyj * (wx[0] * c[0] + wx[1] * c[1] + wx[2] * c[2] + wx[3] * c[3]);
+        }
+        s * self.scale
+    }
+}
+
+/// The free-surface history of a solver run, as the renderer needs it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SurfaceHistory {
+    /// Output times, s (increasing).
+    pub times_s: Vec<f64>,
+    /// Initial lateral position of each surface node, m (increasing), specimen x.
+    pub x0_m: Vec<f64>,
+    /// Width of the periodic strip, m (0: not periodic, clamp at the ends).
+    pub period_m: f64,
+    /// `[time][node]` lateral displacement, m (specimen x).
+    pub ux_m: Vec<Vec<f64>>,
+    /// `[time][node]` normal displacement, m (specimen z, towards the cameras).
+    pub uz_m: Vec<Vec<f64>>,
+    /// `[time][node]` lateral velocity, m/s.
+    pub vx_mps: Vec<Vec<f64>>,
+    /// `[time][node]` normal velocity, m/s.
+    pub vz_mps: Vec<Vec<f64>>,
+}
+
+/// A motion ready to evaluate.
+#[derive(Debug, Clone)]
+pub enum Motion {
+    /// Constant velocity from `start`.
+    Rigid {
+        /// Velocity, m/s.
+        velocity: [f64; 3],
+        /// Start time, s.
+        start: f64,
+    },
+    /// An erf plane wave with a random arrival-time field and transverse velocity.
+    PlaneWave {
+        /// Plateau velocity H, m/s.
+        plateau: f64,
+        /// Mean 10 % time, s.
+        arrival: f64,
+        /// erf width s (10–90 = 2·Z90·s), s.
+        sigma: f64,
+        /// RMS of the arrival field, s.
+        spread: f64,
+        /// Arrival field (unit RMS).
+        arrival_field: Option<SmoothField>,
+        /// Transverse RMS, m/s, and the two unit-RMS fields.
+        transverse: Option<(f64, SmoothField, SmoothField)>,
+    },
+    /// A growing sinusoid in one component.
+    Sinusoid {
+        /// 0, 1, 2 for x, y, z.
+        component: usize,
+        /// 0, 1 for along x or y.
+        along: usize,
+        /// Amplitude, m.
+        amplitude: f64,
+        /// Wavenumber 2π/λ, 1/m.
+        k: f64,
+        /// Phase, rad.
+        phase: f64,
+        /// Start time, s.
+        start: f64,
+        /// Growth duration, s.
+        duration: f64,
+    },
+    /// The solver's free surface, extruded along y.
+    Solver(SurfaceHistory),
+}
+
+fn phi_cdf(z: f64) -> f64 {
+    0.5 * (1.0 + libm::erf(z / std::f64::consts::SQRT_2))
+}
+
+fn phi_pdf(z: f64) -> f64 {
+    (-0.5 * z * z).exp() / (2.0 * std::f64::consts::PI).sqrt()
+}
+
+fn need(v: Option<f64>, key: &str, source: &str) -> Result<f64> {
+    v.ok_or_else(|| Error::invalid("[motion]", format!("source = \"{source}\" needs `{key}`")))
+}
+
+fn axis(name: Option<&str>, default: usize, allowed: &[&str]) -> Result<usize> {
+    match name {
+        None => Ok(default),
+        Some(n) => allowed.iter().position(|a| *a == n).ok_or_else(|| {
+            Error::invalid("[motion]", format!("axis `{n}` is not one of {allowed:?}"))
+        }),
+    }
+}
+
+impl Motion {
+    /// Build an analytic motion from its scene section. `bounds` `[x_min, x_max, y_min,
+    /// y_max]` (m) is the part of the surface the cameras see (for the random fields);
+    /// `t_first` and `t_last` are the first and last frame times. `source = "solver"` is
+    /// built from a [`SurfaceHistory`] instead ([`Motion::Solver`]).
+    pub fn analytic(
+        m: &MotionSection,
+        bounds: [f64; 4],
+        t_first: f64,
+        t_last: f64,
+    ) -> Result<Motion> {
+        let finite = |v: f64, key: &str| -> Result<f64> {
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(Error::invalid(
+                    "[motion]",
+                    format!("`{key}` must be finite, got {v}"),
+                ))
+            }
+        };
+        match m.source.as_str() {
+            "rigid" => {
+                let v = m.velocity_mps.ok_or_else(|| {
+                    Error::invalid("[motion]", "source = \"rigid\" needs `velocity_mps = [vx, vy, vz]`")
+                })?;
+                for c in v {
+                    finite(c, "velocity_mps")?;
+                }
+                Ok(Motion::Rigid {
+                    velocity: v,
+                    start: finite(m.start_s.unwrap_or(t_first), "start_s")?,
+                })
+            }
+            "plane_wave" => {
+                let plateau = finite(need(m.plateau_mps, "plateau_mps", "plane_wave")?, "plateau_mps")?;
+                let arrival = finite(need(m.arrival_time_s, "arrival_time_s", "plane_wave")?, "arrival_time_s")?;
+                let rise = need(m.rise_time_s, "rise_time_s", "plane_wave")?;
+                if !(rise.is_finite() && rise > 0.0) {
+                    return Err(Error::invalid("[motion]", format!("`rise_time_s` must be > 0, got {rise}")));
+                }
+                let non_negative = |v: f64| v.is_finite() && v >= 0.0;
+                if !(non_negative(m.arrival_spread_s) && non_negative(m.transverse_rms_mps)) {
+                    return Err(Error::invalid("[motion]", "`arrival_spread_s` and `transverse_rms_mps` must be ≥ 0"));
+                }
+                let lc = m.correlation_length_m.unwrap_or(1e-3);
+                let arrival_field = if m.arrival_spread_s > 0.0 {
+                    Some(SmoothField::new(bounds, lc, m.seed)?)
+                } else {
+                    None
+                };
+                let transverse = if m.transverse_rms_mps > 0.0 {
+                    Some((
+                        m.transverse_rms_mps,
+                        SmoothField::new(bounds, lc, m.seed.wrapping_add(1))?,
+                        SmoothField::new(bounds, lc, m.seed.wrapping_add(2))?,
+                    ))
+                } else {
+                    None
+                };
+                Ok(Motion::PlaneWave {
+                    plateau,
+                    arrival,
+                    sigma: rise / (2.0 * Z90),
+                    spread: m.arrival_spread_s,
+                    arrival_field,
+                    transverse,
+                })
+            }
+            "sinusoid" => {
+                let component = axis(m.component.as_deref(), 2, &["x", "y", "z"])?;
+                let along = axis(m.along.as_deref(), 0, &["x", "y"])?;
+                let amplitude = finite(need(m.amplitude_m, "amplitude_m", "sinusoid")?, "amplitude_m")?;
+                let lambda = need(m.wavelength_m, "wavelength_m", "sinusoid")?;
+                if !(lambda.is_finite() && lambda > 0.0) {
+                    return Err(Error::invalid("[motion]", format!("`wavelength_m` must be > 0, got {lambda}")));
+                }
+                let start = m.start_s.unwrap_or(t_first);
+                let duration = m.duration_s.unwrap_or(t_last - start);
+                if !(duration.is_finite() && duration > 0.0) {
+                    return Err(Error::invalid("[motion]", format!("`duration_s` must be > 0, got {duration}")));
+                }
+                Ok(Motion::Sinusoid {
+                    component,
+                    along,
+                    amplitude,
+                    k: 2.0 * std::f64::consts::PI / lambda,
+                    phase: m.phase_rad,
+                    start,
+                    duration,
+                })
+            }
+            "solver" => Err(Error::invalid(
+                "[motion]",
+                "source = \"solver\" needs the solver's free-surface history (a scene with [impact])",
+            )),
+            other => Err(Error::invalid(
+                "[motion]",
+                format!("unknown source `{other}`: expected \"rigid\", \"plane_wave\", \"sinusoid\" or \"solver\""),
+            )),
+        }
+    }
+
+    /// Absolute displacement `[U, V, W]` (m) and velocity `[Vx, Vy, Vz]` (m/s) of the
+    /// material point `(x, y)` at time `t`.
+    pub fn state(&self, x: f64, y: f64, t: f64) -> ([f64; 3], [f64; 3]) {
+        match self {
+            Motion::Rigid { velocity, start } => {
+                let dt = (t - start).max(0.0);
+                let on = if t > *start { 1.0 } else { 0.0 };
+                (
+                    [velocity[0] * dt, velocity[1] * dt, velocity[2] * dt],
+                    [velocity[0] * on, velocity[1] * on, velocity[2] * on],
+                )
+            }
+            Motion::PlaneWave {
+                plateau,
+                arrival,
+                sigma,
+                spread,
+                arrival_field,
+                transverse,
+            } => {
+                let ta = arrival
+                    + arrival_field
+                        .as_ref()
+                        .map_or(0.0, |f| spread * f.value(x, y));
+                let z = (t - (ta + Z90 * sigma)) / sigma;
+                let cdf = phi_cdf(z);
+                let integral = sigma * (z * cdf + phi_pdf(z));
+                let (tx, ty) = transverse.as_ref().map_or((0.0, 0.0), |(rms, fx, fy)| {
+                    (rms * fx.value(x, y), rms * fy.value(x, y))
+                });
+                (
+                    [tx * integral, ty * integral, plateau * integral],
+                    [tx * cdf, ty * cdf, plateau * cdf],
+                )
+            }
+            Motion::Sinusoid {
+                component,
+                along,
+                amplitude,
+                k,
+                phase,
+                start,
+                duration,
+            } => {
+                let xi = if *along == 0 { x } else { y };
+                let grow = ((t - start) / duration).clamp(0.0, 1.0);
+                let rate = if t > *start && t < start + duration {
+                    1.0 / duration
+                } else {
+                    0.0
+                };
+                let s = amplitude * (k * xi + phase).sin();
+                let mut u = [0.0; 3];
+                let mut v = [0.0; 3];
+                u[*component] = s * grow;
+                v[*component] = s * rate;
+                (u, v)
+            }
+            Motion::Solver(h) => h.state(x, t),
+        }
+    }
+
+    /// Displacement and velocity relative to the reference time `t_ref` (what DIC measures
+    /// against frame 0); the velocity is the absolute one.
+    pub fn relative(&self, x: f64, y: f64, t: f64, t_ref: f64) -> ([f64; 3], [f64; 3]) {
+        if let Motion::PlaneWave {
+            plateau,
+            arrival,
+            sigma,
+            spread,
+            arrival_field,
+            transverse,
+        } = self
+        {
+            // The random fields are evaluated once for both instants.
+            let ta = arrival
+                + arrival_field
+                    .as_ref()
+                    .map_or(0.0, |f| spread * f.value(x, y));
+            let tm = ta + Z90 * sigma;
+            let (tx, ty) = transverse.as_ref().map_or((0.0, 0.0), |(rms, fx, fy)| {
+                (rms * fx.value(x, y), rms * fy.value(x, y))
+            });
+            let z = (t - tm) / sigma;
+            let z0 = (t_ref - tm) / sigma;
+            let cdf = phi_cdf(z);
+            let integral =
+                sigma * (z * cdf + phi_pdf(z)) - sigma * (z0 * phi_cdf(z0) + phi_pdf(z0));
+            return (
+                [tx * integral, ty * integral, plateau * integral],
+                [tx * cdf, ty * cdf, plateau * cdf],
+            );
+        }
+        let (u, v) = self.state(x, y, t);
+        let (u0, _) = self.state(x, y, t_ref);
+        ([u[0] - u0[0], u[1] - u0[1], u[2] - u0[2]], v)
+    }
+}
+
+impl SurfaceHistory {
+    /// Check sizes and ordering.
+    pub fn validate(&self) -> Result<()> {
+        let (nt, nn) = (self.times_s.len(), self.x0_m.len());
+        if nt < 2 || nn < 1 {
+            return Err(Error::invalid(
+                "surface history",
+                "needs at least 2 times and 1 node",
+            ));
+        }
+        for f in [&self.ux_m, &self.uz_m, &self.vx_mps, &self.vz_mps] {
+            if f.len() != nt || f.iter().any(|r| r.len() != nn) {
+                return Err(Error::invalid(
+                    "surface history",
+                    "field sizes differ from times × nodes",
+                ));
+            }
+        }
+        if self.times_s.windows(2).any(|w| w[1] <= w[0])
+            || self.x0_m.windows(2).any(|w| w[1] <= w[0])
+        {
+            return Err(Error::invalid(
+                "surface history",
+                "times and node positions must increase",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Linear interpolation in x (periodic if `period_m > 0`) and in t.
+    fn state(&self, x: f64, t: f64) -> ([f64; 3], [f64; 3]) {
+        let nt = self.times_s.len();
+        let (i0, ft) = bracket(&self.times_s, t);
+        let i1 = (i0 + 1).min(nt - 1);
+        let nn = self.x0_m.len();
+        let (j0, j1, fx) = if self.period_m > 0.0 && nn > 1 {
+            let xa = self.x0_m[0];
+            let xp = xa + (x - xa).rem_euclid(self.period_m);
+            if xp >= self.x0_m[nn - 1] {
+                let gap = self.period_m - (self.x0_m[nn - 1] - xa);
+                (nn - 1, 0, (xp - self.x0_m[nn - 1]) / gap)
+            } else {
+                let (j, f) = bracket(&self.x0_m, xp);
+                (j, (j + 1).min(nn - 1), f)
+            }
+        } else {
+            let (j, f) = bracket(&self.x0_m, x);
+            (j, (j + 1).min(nn - 1), f)
+        };
+        let lerp = |f: &Vec<Vec<f64>>| {
+            let a = f[i0][j0] + fx * (f[i0][j1] - f[i0][j0]);
+            let b = f[i1][j0] + fx * (f[i1][j1] - f[i1][j0]);
+            a + ft * (b - a)
+        };
+        (
+            [lerp(&self.ux_m), 0.0, lerp(&self.uz_m)],
+            [lerp(&self.vx_mps), 0.0, lerp(&self.vz_mps)],
+        )
+    }
+}
+
+/// Index `i` and fraction `f ∈ [0, 1]` with `v ≈ xs[i] + f (xs[i+1] − xs[i])`, clamped.
+fn bracket(xs: &[f64], v: f64) -> (usize, f64) {
+    let n = xs.len();
+    if n == 1 || v <= xs[0] {
+        return (0, 0.0);
+    }
+    if v >= xs[n - 1] {
+        return (n - 2, 1.0);
+    }
+    let i = xs.partition_point(|&a| a <= v) - 1;
+    (i, (v - xs[i]) / (xs[i + 1] - xs[i]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plane(spread: f64, trms: f64) -> Motion {
+        let m = MotionSection {
+            source: "plane_wave".into(),
+            plateau_mps: Some(746.0),
+            arrival_time_s: Some(2e-6),
+            rise_time_s: Some(600e-9),
+            arrival_spread_s: spread,
+            transverse_rms_mps: trms,
+            seed: 3,
+            ..serde_default()
+        };
+        Motion::analytic(&m, [-0.01, 0.01, -0.01, 0.01], 0.0, 1e-5).unwrap()
+    }
+
+    fn serde_default() -> MotionSection {
+        toml::from_str("source = \"rigid\"").unwrap()
+    }
+
+    #[test]
+    fn plane_wave_velocity_is_the_derivative_of_displacement() {
+        let m = plane(50e-9, 10.0);
+        for &t in &[1.5e-6, 2.0e-6, 2.3e-6, 3e-6] {
+            let h = 1e-12;
+            let (u1, _) = m.state(1e-3, -2e-3, t + h);
+            let (u0, _) = m.state(1e-3, -2e-3, t - h);
+            let (_, v) = m.state(1e-3, -2e-3, t);
+            for c in 0..3 {
+                let fd = (u1[c] - u0[c]) / (2.0 * h);
+                assert!(
+                    (fd - v[c]).abs() < 1e-5 * (1.0 + v[c].abs()),
+                    "c{c} t{t}: {fd} vs {}",
+                    v[c]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn relative_plane_wave_equals_the_difference_of_states() {
+        let m = plane(40e-9, 12.0);
+        let (x, y, t, t0) = (1.3e-3, 0.4e-3, 2.4e-6, 1.9e-6);
+        let (u, v) = m.relative(x, y, t, t0);
+        let (ua, va) = m.state(x, y, t);
+        let (ub, _) = m.state(x, y, t0);
+        for c in 0..3 {
+            assert!((u[c] - (ua[c] - ub[c])).abs() < 1e-15 && (v[c] - va[c]).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn planar_wave_has_its_10_and_90_percent_points() {
+        let m = plane(0.0, 0.0);
+        let (_, v10) = m.state(0.0, 0.0, 2e-6);
+        let (_, v90) = m.state(0.0, 0.0, 2.6e-6);
+        assert!((v10[2] - 74.6).abs() < 1e-9 && (v90[2] - 671.4).abs() < 1e-9);
+    }
+
+    #[test]
+    fn smooth_field_has_about_unit_rms_and_is_smooth() {
+        let f = SmoothField::new([0.0, 0.05, 0.0, 0.05], 1e-3, 9).unwrap();
+        let mut s2 = 0.0;
+        let n = 200;
+        for i in 0..n {
+            for j in 0..n {
+                let v = f.value(i as f64 * 2.5e-4, j as f64 * 2.5e-4);
+                s2 += v * v;
+            }
+        }
+        let rms = (s2 / (n * n) as f64).sqrt();
+        // 2 500 lattice cells: the sample RMS is within ~10 % of one.
+        assert!((rms - 1.0).abs() < 0.15, "{rms}");
+        let d = (f.value(0.010, 0.02) - f.value(0.010 + 1e-6, 0.02)).abs();
+        assert!(d < 0.01, "{d}");
+    }
+
+    #[test]
+    fn solver_history_interpolates_and_wraps() {
+        let h = SurfaceHistory {
+            times_s: vec![0.0, 1.0],
+            x0_m: vec![0.0, 1.0, 2.0],
+            period_m: 3.0,
+            ux_m: vec![vec![0.0; 3], vec![1.0, 2.0, 3.0]],
+            uz_m: vec![vec![0.0; 3], vec![0.0, 0.0, 6.0]],
+            vx_mps: vec![vec![0.0; 3]; 2],
+            vz_mps: vec![vec![0.0; 3]; 2],
+        };
+        h.validate().unwrap();
+        let m = Motion::Solver(h);
+        let (u, _) = m.state(0.5, 7.0, 0.5);
+        assert!((u[0] - 0.75).abs() < 1e-12);
+        // x = 2.5 lies between the last node (2.0) and the first one again (3.0 ≡ 0.0).
+        let (u, _) = m.state(2.5, 0.0, 1.0);
+        assert!((u[0] - 2.0).abs() < 1e-12 && (u[2] - 3.0).abs() < 1e-12);
+    }
+}

@@ -24,6 +24,21 @@ fn bench(c: &mut Criterion) {
         100.0 * probe.valid_count() as f64 / points as f64,
         probe.mean_iterations()
     );
+    // On a shared machine wall-clock throughput depends on the other jobs; the process CPU time
+    // gives the per-core rate (Linux: utime + stime from /proc, in 1/100 s).
+    if let Some(t0) = cpu_seconds() {
+        cfg.threads = 1;
+        let runs = 3;
+        for _ in 0..runs {
+            black_box(correlate(&reference, &deformed, &cfg).expect("correlate"));
+        }
+        if let Some(t1) = cpu_seconds() {
+            eprintln!(
+                "correlation bench: {:.0} points per CPU-second (1 thread, {runs} runs)",
+                (runs * points) as f64 / (t1 - t0).max(1e-9)
+            );
+        }
+    }
     let mut g = c.benchmark_group("correlate_400x250_subset21_step1");
     g.throughput(Throughput::Elements(points as u64));
     g.sample_size(10);
@@ -34,6 +49,13 @@ fn bench(c: &mut Criterion) {
         });
     }
     g.finish();
+}
+
+fn cpu_seconds() -> Option<f64> {
+    let s = std::fs::read_to_string("/proc/self/stat").ok()?;
+    let f: Vec<&str> = s.rsplit(')').next()?.split_whitespace().collect();
+    let ticks: f64 = f.get(11)?.parse::<f64>().ok()? + f.get(12)?.parse::<f64>().ok()?;
+    Some(ticks / 100.0)
 }
 
 criterion_group!(benches, bench);

@@ -197,6 +197,9 @@ struct CorrelateArgs {
     /// Image noise σ, grey levels, for the low-texture test (default: estimated from REF).
     #[arg(long)]
     noise_sigma: Option<f64>,
+    /// IC-GN convergence: largest pixel motion of the last update, px.
+    #[arg(long, default_value_t = 1e-3)]
+    convergence_px: f64,
     /// Worker threads (0 = all cores).
     #[arg(long, default_value_t = 0)]
     threads: usize,
@@ -229,6 +232,7 @@ fn correlate(a: CorrelateArgs, quiet: bool) -> anyhow::Result<()> {
         search_px: a.search,
         min_cc: a.min_cc,
         noise_sigma: a.noise_sigma,
+        convergence_px: a.convergence_px,
         threads: a.threads,
         progress: !quiet,
         ..CorrelationConfig::default()

@@ -298,3 +298,129 @@ fn bad_scenes_are_rejected_with_a_clear_error() {
         );
     }
 }
+
+/// A homogeneous solver scene on a coarse mesh (the solver's one-zone column: fast).
+fn solver_scene(frames: usize) -> String {
+    format!(
+        r#"
+[impact]
+flyer = "Cu"
+flyer_thickness_m = 2e-3
+velocity_mps = 700.0
+[target]
+material = "PMMA"
+thickness_m = 3e-3
+width_m = 1e-3
+[solver]
+cell_m = 50e-6
+end_time_s = 3e-6
+[cameras]
+count = 1
+width_px = 48
+height_px = 32
+stereo_angle_deg = 0.0
+supersample = 2
+[frames]
+count = {frames}
+interval_s = 100e-9
+[motion]
+source = "solver"
+"#
+    )
+}
+
+#[test]
+fn solver_motion_is_rendered_and_frames_past_its_end_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let p = scene_file(dir.path(), "late.toml", &solver_scene(40));
+    let e = synth_file(&p, &dir.path().join("late"), &SynthOptions::default()).unwrap_err();
+    let msg = e.to_string();
+    assert!(
+        msg.contains("late.toml") && msg.contains("end_time_s"),
+        "{msg}"
+    );
+    let p = scene_file(dir.path(), "ok.toml", &solver_scene(30));
+    let out = dir.path().join("ok");
+    let s = synth_file(&p, &out, &SynthOptions::default()).unwrap();
+    assert!(s.solver);
+    // The truth follows the solver: its peak free-surface velocity is ≈ 2·up of the
+    // impedance match Cu → PMMA at 700 m/s, solved here by bisection on the two Hugoniots
+    // ρ(C0 + S·u)·u (Table 3 of the study), before the release from the flyer's rear arrives.
+    let p_pmma = |u: f64| 1186.0 * (2600.0 + 1.5 * u) * u;
+    let p_cu = |u: f64| 8950.0 * (3933.0 + 1.52 * (700.0 - u)) * (700.0 - u);
+    let (mut lo, mut hi) = (0.0, 700.0);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if p_pmma(mid) < p_cu(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let up = 0.5 * (lo + hi);
+    let prof = shockdic::io::Table::read(out.join("truth/profile.csv")).unwrap();
+    let ufs = prof.column_f64("ufs").unwrap();
+    let peak = ufs.iter().copied().fold(0.0, f64::max);
+    // ufs ≈ 2·up holds to a few per cent for PMMA at this stress; 50 µm cells add ringing.
+    assert!(
+        (peak / (2.0 * up) - 1.0).abs() < 0.05,
+        "peak {peak} vs 2·up {}",
+        2.0 * up
+    );
+    let exp = std::fs::read_to_string(out.join("experiment.toml")).unwrap();
+    assert!(
+        exp.contains("thickness_m = 0.003") && exp.contains("rho0 = 1186"),
+        "{exp}"
+    );
+}
+
+#[test]
+fn synth_command_writes_the_fixed_layout() {
+    let dir = tempfile::tempdir().unwrap();
+    let text = rigid_scene(0.5, 0.01)
+        .replace("count = 1\n", "count = 2\n")
+        .replace("stereo_angle_deg = 0.0", "stereo_angle_deg = 15.6");
+    let p = scene_file(dir.path(), "two.toml", &text);
+    let out = dir.path().join("out");
+    let status = assert_cmd::Command::cargo_bin("shockdic")
+        .unwrap()
+        .args([
+            "--quiet",
+            "synth",
+            p.to_str().unwrap(),
+            "-o",
+            out.to_str().unwrap(),
+        ])
+        .output()
+        .unwrap()
+        .status;
+    assert!(status.success());
+    for c in 0..2 {
+        for k in 0..3 {
+            assert!(out.join(format!("frames/cam{c}/frame_{k:04}.tif")).exists());
+        }
+    }
+    let calib = shockdic::calibration::camera::CalibrationFile::load(&out.join("truth/calib.json"))
+        .unwrap();
+    assert_eq!(calib.cameras.len(), 2);
+    // The true baseline of two cameras at distance D with angle θ between them: 2 D sin(θ/2).
+    let d = calib.cameras[0].fx * 70e-6;
+    let b = calib.stereo.unwrap().baseline_m();
+    assert!(
+        (b - 2.0 * d * (7.8f64.to_radians()).sin()).abs() < 1e-9 * d,
+        "{b}"
+    );
+    // Bad input: exit 2 with the file named.
+    let bad = scene_file(
+        dir.path(),
+        "bad.toml",
+        "[frames]\ncount = 0\ninterval_s = 1e-7\n[motion]\nsource = \"rigid\"\n",
+    );
+    let o = assert_cmd::Command::cargo_bin("shockdic")
+        .unwrap()
+        .args(["synth", bad.to_str().unwrap(), "-o", out.to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("bad.toml"));
+}

@@ -159,7 +159,21 @@ pub fn intersect(
     t_ref: f64,
 ) -> Result<(f64, f64)> {
     let s0 = -o.z / d.z;
-    let (mut x, mut y) = (o.x + s0 * d.x, o.y + s0 * d.y);
+    intersect_from(o, d, motion, t, t_ref, (o.x + s0 * d.x, o.y + s0 * d.y))
+}
+
+/// [`intersect`] started from a guess of the material point (a neighbouring ray's
+/// solution): with a close guess the first step already meets the tolerance.
+#[inline]
+pub fn intersect_from(
+    o: &Vector3<f64>,
+    d: &Vector3<f64>,
+    motion: &Motion,
+    t: f64,
+    t_ref: f64,
+    guess: (f64, f64),
+) -> Result<(f64, f64)> {
+    let (mut x, mut y) = guess;
     for _ in 0..50 {
         let (u, _) = motion.relative(x, y, t, t_ref);
         let s = (u[2] - o.z) / d.z;
@@ -312,13 +326,24 @@ impl CameraRays {
             .into_par_iter()
             .map(|py| {
                 let mut row = vec![0.0; self.width];
+                let o = &self.origin;
+                // Each ray starts from its neighbour's solution, shifted by the difference of
+                // their crossings of z = 0 (one step usually meets the tolerance).
+                let mut prev: Vec<Option<(f64, f64, f64, f64)>> = vec![None; times.len()];
                 for (px, out) in row.iter_mut().enumerate() {
                     let base = (py * self.width + px) * ns;
                     let mut acc = 0.0;
-                    for &t in times {
+                    for (it, &t) in times.iter().enumerate() {
                         for (k, wk) in self.weights.iter().enumerate() {
                             let d = &self.dirs[base + k];
-                            let (x, y) = intersect(&self.origin, d, motion, t, t_ref)?;
+                            let s0 = -o.z / d.z;
+                            let (qx, qy) = (o.x + s0 * d.x, o.y + s0 * d.y);
+                            let guess = match prev[it] {
+                                Some((x, y, px0, py0)) => (x + qx - px0, y + qy - py0),
+                                None => (qx, qy),
+                            };
+                            let (x, y) = intersect_from(o, d, motion, t, t_ref, guess)?;
+                            prev[it] = Some((x, y, qx, qy));
                             acc += wk * surface.irradiance(x, y);
                         }
                     }

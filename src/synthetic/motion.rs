@@ -82,8 +82,9 @@ pub struct MotionSection {
     pub duration_s: Option<f64>,
 }
 
-/// A smooth random scalar field: a bicubic B-spline surface with seeded N(0, 1)
-/// coefficients on a square lattice, scaled to unit RMS (on average over the plane).
+/// Smooth random fields: bicubic B-spline surfaces with seeded N(0, 1) coefficients on a
+/// square lattice, scaled to unit RMS (on average over the plane). One lattice carries
+/// `channels` independent fields, evaluated together (one set of basis weights).
 #[derive(Debug, Clone, PartialEq)]
 pub struct SmoothField {
     spacing: f64,
@@ -91,6 +92,7 @@ pub struct SmoothField {
     y0: f64,
     nx: usize,
     ny: usize,
+    channels: usize,
     coef: Vec<f64>,
     scale: f64,
 }
@@ -110,6 +112,16 @@ fn bspline_weights(u: f64) -> [f64; 4] {
 impl SmoothField {
     /// A field covering `[x_min, x_max] × [y_min, y_max]` (m) with lattice `spacing` (m).
     pub fn new(bounds: [f64; 4], spacing: f64, seed: u64) -> Result<Self> {
+        Self::with_channels(bounds, spacing, seed, 1)
+    }
+
+    /// `channels` independent fields on one lattice (channel `c` drawn from seed `seed + c`).
+    pub fn with_channels(
+        bounds: [f64; 4],
+        spacing: f64,
+        seed: u64,
+        channels: usize,
+    ) -> Result<Self> {
         use rand::SeedableRng;
         use rand_distr::{Distribution, StandardNormal};
         if !(spacing.is_finite() && spacing > 0.0) {
@@ -133,10 +145,15 @@ impl SmoothField {
                 ),
             ));
         }
-        let mut rng = rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed);
-        let coef = (0..nx * ny)
-            .map(|_| StandardNormal.sample(&mut rng))
-            .collect();
+        let channels = channels.max(1);
+        let mut coef = vec![0.0; nx * ny * channels];
+        for c in 0..channels {
+            let mut rng =
+                rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed.wrapping_add(c as u64));
+            for k in 0..nx * ny {
+                coef[k * channels + c] = StandardNormal.sample(&mut rng);
+            }
+        }
         // Mean over a cell of Σ_i B3(u − i)² is ∫B3² = 151/315 per dimension.
         let var = (151.0f64 / 315.0).powi(2);
         Ok(SmoothField {
@@ -145,25 +162,43 @@ impl SmoothField {
             y0,
             nx,
             ny,
+            channels,
             coef,
             scale: 1.0 / var.sqrt(),
         })
     }
 
-    /// The field's value at `(x, y)` (points outside the lattice are clamped to its edge).
+    /// The first field's value at `(x, y)` (points outside the lattice are clamped to its edge).
     pub fn value(&self, x: f64, y: f64) -> f64 {
+        let mut v = [0.0; 3];
+        self.values(x, y, &mut v);
+        v[0]
+    }
+
+    /// The values of up to three channels at `(x, y)` into `out` (`out[c]` for `c <
+    /// channels`; the rest are left alone).
+    #[inline]
+    pub fn values(&self, x: f64, y: f64, out: &mut [f64; 3]) {
         let gx = ((x - self.x0) / self.spacing).clamp(1.0, (self.nx - 3) as f64 - 1e-9);
         let gy = ((y - self.y0) / self.spacing).clamp(1.0, (self.ny - 3) as f64 - 1e-9);
-        let (ix, iy) = (gx.floor() as usize, gy.floor() as usize);
+        let (ix, iy) = (gx as usize, gy as usize);
         let wx = bspline_weights(gx - ix as f64);
         let wy = bspline_weights(gy - iy as f64);
-        let mut s = 0.0;
+        let nc = self.channels.min(3);
+        let mut acc = [0.0; 3];
         for (j, wyj) in wy.iter().enumerate() {
-            let row = (iy + j - 1) * self.nx + ix - 1;
-            let c = &self.coef[row..row + 4];
-            s += wyj * (wx[0] * c[0] + wx[1] * c[1] + wx[2] * c[2] + wx[3] * c[3]);
+            let row = ((iy + j - 1) * self.nx + ix - 1) * self.channels;
+            for (i, wxi) in wx.iter().enumerate() {
+                let w = wyj * wxi;
+                let k = row + i * self.channels;
+                for (a, cv) in acc.iter_mut().zip(&self.coef[k..k + nc]) {
+                    *a += w * cv;
+                }
+            }
         }
-        s * self.scale
+        for (o, a) in out.iter_mut().zip(acc).take(nc) {
+            *o = a * self.scale;
+        }
     }
 }
 
@@ -206,10 +241,11 @@ pub enum Motion {
         sigma: f64,
         /// RMS of the arrival field, s.
         spread: f64,
-        /// Arrival field (unit RMS).
-        arrival_field: Option<SmoothField>,
-        /// Transverse RMS, m/s, and the two unit-RMS fields.
-        transverse: Option<(f64, SmoothField, SmoothField)>,
+        /// Transverse RMS, m/s.
+        transverse_rms: f64,
+        /// Unit-RMS fields: channel 0 the arrival time, 1 and 2 the transverse velocity
+        /// (absent for a planar wave without transverse motion).
+        fields: Option<SmoothField>,
     },
     /// A growing sinusoid in one component.
     Sinusoid {
@@ -299,17 +335,8 @@ impl Motion {
                     return Err(Error::invalid("[motion]", "`arrival_spread_s` and `transverse_rms_mps` must be ≥ 0"));
                 }
                 let lc = m.correlation_length_m.unwrap_or(1e-3);
-                let arrival_field = if m.arrival_spread_s > 0.0 {
-                    Some(SmoothField::new(bounds, lc, m.seed)?)
-                } else {
-                    None
-                };
-                let transverse = if m.transverse_rms_mps > 0.0 {
-                    Some((
-                        m.transverse_rms_mps,
-                        SmoothField::new(bounds, lc, m.seed.wrapping_add(1))?,
-                        SmoothField::new(bounds, lc, m.seed.wrapping_add(2))?,
-                    ))
+                let fields = if m.arrival_spread_s > 0.0 || m.transverse_rms_mps > 0.0 {
+                    Some(SmoothField::with_channels(bounds, lc, m.seed, 3)?)
                 } else {
                     None
                 };
@@ -318,8 +345,8 @@ impl Motion {
                     arrival,
                     sigma: rise / (2.0 * Z90),
                     spread: m.arrival_spread_s,
-                    arrival_field,
-                    transverse,
+                    transverse_rms: m.transverse_rms_mps,
+                    fields,
                 })
             }
             "sinusoid" => {
@@ -368,29 +395,7 @@ impl Motion {
                     [velocity[0] * on, velocity[1] * on, velocity[2] * on],
                 )
             }
-            Motion::PlaneWave {
-                plateau,
-                arrival,
-                sigma,
-                spread,
-                arrival_field,
-                transverse,
-            } => {
-                let ta = arrival
-                    + arrival_field
-                        .as_ref()
-                        .map_or(0.0, |f| spread * f.value(x, y));
-                let z = (t - (ta + Z90 * sigma)) / sigma;
-                let cdf = phi_cdf(z);
-                let integral = sigma * (z * cdf + phi_pdf(z));
-                let (tx, ty) = transverse.as_ref().map_or((0.0, 0.0), |(rms, fx, fy)| {
-                    (rms * fx.value(x, y), rms * fy.value(x, y))
-                });
-                (
-                    [tx * integral, ty * integral, plateau * integral],
-                    [tx * cdf, ty * cdf, plateau * cdf],
-                )
-            }
+            Motion::PlaneWave { .. } => self.plane_wave(x, y, t, None),
             Motion::Sinusoid {
                 component,
                 along,
@@ -421,37 +426,53 @@ impl Motion {
     /// Displacement and velocity relative to the reference time `t_ref` (what DIC measures
     /// against frame 0); the velocity is the absolute one.
     pub fn relative(&self, x: f64, y: f64, t: f64, t_ref: f64) -> ([f64; 3], [f64; 3]) {
-        if let Motion::PlaneWave {
-            plateau,
-            arrival,
-            sigma,
-            spread,
-            arrival_field,
-            transverse,
-        } = self
-        {
-            // The random fields are evaluated once for both instants.
-            let ta = arrival
-                + arrival_field
-                    .as_ref()
-                    .map_or(0.0, |f| spread * f.value(x, y));
-            let tm = ta + Z90 * sigma;
-            let (tx, ty) = transverse.as_ref().map_or((0.0, 0.0), |(rms, fx, fy)| {
-                (rms * fx.value(x, y), rms * fy.value(x, y))
-            });
-            let z = (t - tm) / sigma;
-            let z0 = (t_ref - tm) / sigma;
-            let cdf = phi_cdf(z);
-            let integral =
-                sigma * (z * cdf + phi_pdf(z)) - sigma * (z0 * phi_cdf(z0) + phi_pdf(z0));
-            return (
-                [tx * integral, ty * integral, plateau * integral],
-                [tx * cdf, ty * cdf, plateau * cdf],
-            );
+        if let Motion::PlaneWave { .. } = self {
+            return self.plane_wave(x, y, t, Some(t_ref));
         }
         let (u, v) = self.state(x, y, t);
         let (u0, _) = self.state(x, y, t_ref);
         ([u[0] - u0[0], u[1] - u0[1], u[2] - u0[2]], v)
+    }
+}
+
+impl Motion {
+    /// The plane wave's state at `t`, relative to `t_ref` when given (the random fields are
+    /// evaluated once for both instants; far ahead of the wave, Φ < 1e-17, nothing moves).
+    #[inline]
+    fn plane_wave(&self, x: f64, y: f64, t: f64, t_ref: Option<f64>) -> ([f64; 3], [f64; 3]) {
+        let Motion::PlaneWave {
+            plateau,
+            arrival,
+            sigma,
+            spread,
+            transverse_rms,
+            fields,
+        } = self
+        else {
+            return ([0.0; 3], [0.0; 3]);
+        };
+        let mut f = [0.0; 3];
+        if let Some(fl) = fields {
+            fl.values(x, y, &mut f);
+        }
+        let tm = arrival + spread * f[0] + Z90 * sigma;
+        let z = (t - tm) / sigma;
+        if z < -8.5 {
+            return ([0.0; 3], [0.0; 3]);
+        }
+        let cdf = phi_cdf(z);
+        let mut integral = sigma * (z * cdf + phi_pdf(z));
+        if let Some(tr) = t_ref {
+            let z0 = (tr - tm) / sigma;
+            if z0 >= -8.5 {
+                integral -= sigma * (z0 * phi_cdf(z0) + phi_pdf(z0));
+            }
+        }
+        let (tx, ty) = (transverse_rms * f[1], transverse_rms * f[2]);
+        (
+            [tx * integral, ty * integral, plateau * integral],
+            [tx * cdf, ty * cdf, plateau * cdf],
+        )
     }
 }
 

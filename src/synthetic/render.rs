@@ -181,8 +181,9 @@ pub fn intersect_from(
         let change = (nx - x).abs() + (ny - y).abs();
         x = nx;
         y = ny;
-        // 1e-10 m is 1.4e-6 px at the study's 70 µm/px.
-        if change < 1e-10 {
+        // A step of 1e-9 m (1.4e-5 px at 70 µm/px) leaves an error of the step times the
+        // contraction factor (≲ 0.1): ≲ 1e-10 m.
+        if change < 1e-9 {
             return Ok((x, y));
         }
     }

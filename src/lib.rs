@@ -35,6 +35,8 @@
 
 pub mod error;
 pub mod io;
+pub mod kinematics;
+pub mod metrics;
 pub mod solver;
 
 pub use error::{Error, Result};

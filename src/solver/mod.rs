@@ -67,7 +67,7 @@ pub const SNAPSHOT_FIELDS: [&str; 13] = [
     "syy_pa",
     "sxy_pa",
     "stress_yy_pa",
-    "density_kgm3",
+    "density_kgpm3",
     "plastic_strain",
     "material",
 ];
@@ -229,7 +229,7 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
         mats.push(material::resolve(&inc.material, &scene.materials)?);
     }
     let zmats: Vec<ZoneMaterial> = mats.iter().map(|m| zone_material(m, sv.strength)).collect();
-    let rho0: Vec<f64> = mats.iter().map(|m| m.eos.rho0_kgm3).collect();
+    let rho0: Vec<f64> = mats.iter().map(|m| m.eos.rho0_kgpm3).collect();
     let ph = Physics {
         cq: sv.viscosity_quadratic,
         cl: sv.viscosity_linear,
@@ -557,6 +557,31 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
     })
 }
 
+/// Shock metrics of a run's mean profile ([`crate::metrics::analyze`]) with the target's
+/// thickness, the (mixture) initial density and, for a homogeneous target, its C0 and S.
+pub fn profile_metrics(
+    scene: &Scene,
+    res: &SimulationResult,
+) -> Result<crate::metrics::ShockMetrics> {
+    let matrix = material::resolve(&scene.target.material, &scene.materials)?;
+    let f = res.summary.achieved_volume_fraction;
+    let mut cfg = crate::metrics::MetricsConfig::new(
+        res.summary.target_rows as f64 * res.summary.cell_m,
+        matrix.eos.rho0_kgpm3,
+    );
+    match scene.target.inclusions.as_ref().filter(|_| f > 0.0) {
+        Some(inc) => {
+            let m = material::resolve(&inc.material, &scene.materials)?;
+            cfg.rho0_kgpm3 = (1.0 - f) * matrix.eos.rho0_kgpm3 + f * m.eos.rho0_kgpm3;
+        }
+        None => {
+            cfg.c0_mps = Some(matrix.eos.c0_mps);
+            cfg.s = Some(matrix.eos.s);
+        }
+    }
+    crate::metrics::analyze(&res.times_s, &res.ufs_mps, &cfg)
+}
+
 /// `shockdic simulate`: load the scene file, run it, write every output into `out_dir`.
 pub fn simulate_file(
     scene_path: &std::path::Path,
@@ -565,6 +590,9 @@ pub fn simulate_file(
 ) -> Result<RunSummary> {
     let scene = Scene::load(scene_path)?;
     let res = simulate(&scene, opts).map_err(|e| e.in_file(scene_path))?;
-    output::write(&res, out_dir, serde_json::Value::Null)?;
+    let metrics = profile_metrics(&scene, &res)
+        .map_err(|e| e.to_string())
+        .and_then(|m| serde_json::to_value(m).map_err(|e| e.to_string()));
+    output::write(&res, out_dir, metrics)?;
     Ok(res.summary)
 }

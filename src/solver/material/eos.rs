@@ -20,7 +20,7 @@
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MieGruneisen {
     /// Reference density ρ0 (kg/m³).
-    pub rho0_kgm3: f64,
+    pub rho0_kgpm3: f64,
     /// Bulk sound speed C0 (m/s), the intercept of `Us = C0 + S·up`.
     pub c0_mps: f64,
     /// Slope S of `Us = C0 + S·up`.
@@ -49,19 +49,19 @@ impl MieGruneisen {
     /// EOS range, see [`MieGruneisen::eta_max`]).
     #[inline]
     pub fn linear_in_e(&self, rho: f64) -> Option<(f64, f64)> {
-        let eta = 1.0 - self.rho0_kgm3 / rho;
+        let eta = 1.0 - self.rho0_kgpm3 / rho;
         if eta.is_nan() || eta >= self.eta_max() {
             return None;
         }
-        let k0 = self.rho0_kgm3 * self.c0_mps * self.c0_mps;
+        let k0 = self.rho0_kgpm3 * self.c0_mps * self.c0_mps;
         let ph = if eta > 0.0 {
             let d = 1.0 - self.s * eta;
             k0 * eta / (d * d)
         } else {
             k0 * eta
         };
-        let eh = ph * eta / (2.0 * self.rho0_kgm3);
-        let gr = self.gamma0 * self.rho0_kgm3 + self.b * (rho - self.rho0_kgm3);
+        let eh = ph * eta / (2.0 * self.rho0_kgpm3);
+        let gr = self.gamma0 * self.rho0_kgpm3 + self.b * (rho - self.rho0_kgpm3);
         Some((ph - gr * eh, gr))
     }
 
@@ -74,7 +74,7 @@ impl MieGruneisen {
     /// a tenth of `C0²` so a zone in deep tension keeps a usable signal speed.
     #[inline]
     pub fn bulk_sound_speed_sq(&self, rho: f64, e: f64, p: f64) -> f64 {
-        let r0 = self.rho0_kgm3;
+        let r0 = self.rho0_kgpm3;
         let eta = 1.0 - r0 / rho;
         let k0 = r0 * self.c0_mps * self.c0_mps;
         let (ph, dph) = if eta > 0.0 {
@@ -100,7 +100,7 @@ impl MieGruneisen {
 
     /// Hugoniot stress `ρ0 (C0 + S·up) up` for particle velocity `up`.
     pub fn hugoniot_stress(&self, up_mps: f64) -> f64 {
-        self.rho0_kgm3 * self.shock_velocity(up_mps) * up_mps
+        self.rho0_kgpm3 * self.shock_velocity(up_mps) * up_mps
     }
 }
 
@@ -111,7 +111,7 @@ mod tests {
 
     fn pmma() -> MieGruneisen {
         MieGruneisen {
-            rho0_kgm3: 1186.0,
+            rho0_kgpm3: 1186.0,
             c0_mps: 2600.0,
             s: 1.5,
             gamma0: 0.97,
@@ -122,7 +122,7 @@ mod tests {
     #[test]
     fn reference_state_has_zero_pressure() {
         let m = pmma();
-        let p = m.pressure(m.rho0_kgm3, 0.0).unwrap();
+        let p = m.pressure(m.rho0_kgpm3, 0.0).unwrap();
         assert!(p.abs() < 1e-6);
     }
 
@@ -133,7 +133,7 @@ mod tests {
         let up = 400.0;
         let us = m.shock_velocity(up);
         let eta: f64 = up / us;
-        let rho = m.rho0_kgm3 / (1.0 - eta);
+        let rho = m.rho0_kgpm3 / (1.0 - eta);
         let p_rh = m.hugoniot_stress(up);
         let e_h = 0.5 * up * up;
         let p = m.pressure(rho, e_h).unwrap();
@@ -157,6 +157,6 @@ mod tests {
     #[test]
     fn beyond_limit_compression_is_rejected() {
         let m = pmma();
-        assert!(m.linear_in_e(m.rho0_kgm3 / (1.0 - 0.99 / m.s)).is_none());
+        assert!(m.linear_in_e(m.rho0_kgpm3 / (1.0 - 0.99 / m.s)).is_none());
     }
 }

@@ -490,3 +490,28 @@ fn column_mesh_convergence() {
     assert!(order > 0.7, "observed order {order}");
     assert!((plat[2] - 2.0 * up).abs() / (2.0 * up) < TOL_HUGONIOT);
 }
+
+#[test]
+fn synthetic_scenes_hold_table_4() {
+    // (file, flyer, flyer mm, target mm, impact m/s) from the study's Table 4.
+    let rows = [
+        ("mg-gpc-1", "Mg", 4.890, 9.03, 329.3),
+        ("mg-gpc-2", "Mg", 4.986, 6.23, 364.6),
+        ("al-gpc", "Al", 9.806, 6.89, 499.2),
+        ("cu-gpc", "Cu", 4.969, 7.34, 697.8),
+    ];
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("synthetic");
+    for (name, flyer, hf, ht, v) in rows {
+        let s = Scene::load(&dir.join(format!("{name}.toml"))).expect("scene loads");
+        assert_eq!(s.impact.flyer, flyer);
+        assert!((s.impact.flyer_thickness_m - hf * 1e-3).abs() < 1e-12);
+        assert!((s.target.thickness_m - ht * 1e-3).abs() < 1e-12);
+        assert!((s.impact.velocity_mps - v).abs() < 1e-9);
+        let inc = s.target.inclusions.as_ref().expect("inclusions");
+        assert_eq!(inc.material, "SLG");
+        assert!(
+            (inc.diameter_m - 1e-3).abs() < 1e-12 && (inc.volume_fraction - 0.23).abs() < 1e-12
+        );
+        assert_eq!(s.target.material, "PMMA");
+    }
+}

@@ -1,0 +1,115 @@
+//! `shockdic simulate` through the real binary.
+
+use std::path::Path;
+
+use assert_cmd::Command;
+use predicates::prelude::*;
+use shockdic::io::open_bundle;
+
+fn bin() -> Command {
+    Command::cargo_bin("shockdic").expect("binary built")
+}
+
+const SCENE: &str = r#"
+[impact]
+flyer = "Cu"
+flyer_thickness_m = 1e-3
+velocity_mps = 697.8
+[target]
+material = "PMMA"
+thickness_m = 1.6e-3
+width_m = 1.6e-3
+[target.inclusions]
+material = "SLG"
+diameter_m = 0.4e-3
+volume_fraction = 0.23
+seed = 2
+[solver]
+cell_m = 80e-6
+end_time_s = 0.9e-6
+snapshot_times_s = [0.3e-6]
+[cameras]
+anything = "ignored by the solver"
+"#;
+
+fn write(dir: &Path, name: &str, text: &str) -> std::path::PathBuf {
+    let p = dir.join(name);
+    std::fs::write(&p, text).expect("write scene");
+    p
+}
+
+#[test]
+fn simulate_writes_profile_bundle_and_summary() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let scene = write(tmp.path(), "scene.toml", SCENE);
+    let out = tmp.path().join("out");
+    bin()
+        .args(["--quiet", "simulate"])
+        .arg(&scene)
+        .arg("-o")
+        .arg(&out)
+        .assert()
+        .success();
+    let profile = std::fs::read_to_string(out.join("profile.csv")).expect("profile.csv");
+    assert!(
+        profile.starts_with("t,ufs\n"),
+        "{}",
+        &profile[..20.min(profile.len())]
+    );
+    let rows = profile.lines().count() - 1;
+    // Output every 5 ns from 0 to 0.9 µs inclusive.
+    assert_eq!(rows, 181);
+    let b = open_bundle(&out).expect("bundle");
+    let fs = b.read_f64("free_surface").expect("free_surface");
+    assert_eq!(fs.shape(), &[181, 20, 4]);
+    assert!(b.read_f64("snapshot_000").is_ok());
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary"))
+            .expect("json");
+    for key in [
+        "run_time_s",
+        "steps",
+        "energy",
+        "achieved_volume_fraction",
+        "metrics",
+    ] {
+        assert!(summary.get(key).is_some(), "summary lacks {key}");
+    }
+    let f = summary["achieved_volume_fraction"]
+        .as_f64()
+        .expect("fraction");
+    assert!(f > 0.1 && f < 0.35, "{f}");
+    assert!(
+        summary["metrics"]["hugoniot_ufs_mps"].as_f64().is_some(),
+        "{}",
+        summary["metrics"]
+    );
+}
+
+#[test]
+fn bad_scenes_exit_2_naming_file_and_problem() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let cases = [
+        (SCENE.replace("[cameras]", "[camera]"), "camera"),
+        (SCENE.replace("seed = 2", "seed = 2\nsed = 3"), "sed"),
+        (
+            SCENE.replace("cell_m = 80e-6", "cell_m = 80e-6\ncfl = 1.5"),
+            "cfl",
+        ),
+        (SCENE.replace("flyer = \"Cu\"", "flyer = \"Cuu\""), "Cuu"),
+    ];
+    for (k, (text, needle)) in cases.iter().enumerate() {
+        let scene = write(tmp.path(), &format!("bad{k}.toml"), text);
+        bin()
+            .args(["--quiet", "simulate"])
+            .arg(&scene)
+            .arg("-o")
+            .arg(tmp.path().join(format!("o{k}")))
+            .assert()
+            .code(2)
+            .stderr(
+                predicate::str::contains(*needle)
+                    .and(predicate::str::contains(format!("bad{k}.toml"))),
+            );
+    }
+}

@@ -102,17 +102,21 @@ fn bmatrix(x: &[f64; 4], y: &[f64; 4]) -> ([f64; 4], [f64; 4], f64) {
     (bx, by, a)
 }
 
+/// A quadrilateral is accepted while it is simple: at most one re-entrant corner (a
+/// non-convex but untangled zone still has a positive single-point area); two or more
+/// negative corner cross products mean a bow-tie (tangled) zone.
 #[inline]
-fn corners_convex(x: &[f64; 4], y: &[f64; 4]) -> bool {
+fn corners_untangled(x: &[f64; 4], y: &[f64; 4]) -> bool {
+    let mut bad = 0;
     for a in 0..4 {
         let n = (a + 1) % 4;
         let p = (a + 3) % 4;
         let cross = (x[n] - x[a]) * (y[p] - y[a]) - (y[n] - y[a]) * (x[p] - x[a]);
         if cross <= 0.0 {
-            return false;
+            bad += 1;
         }
     }
-    true
+    bad <= 1
 }
 
 /// Sound speed and stable time step of a zone in its current state.
@@ -179,7 +183,7 @@ pub fn update_zone(
 
     // New geometry.
     let (bx, by, an) = bmatrix(&xn, &yn);
-    if an.is_nan() || an <= 0.0 || !corners_convex(&xn, &yn) {
+    if an.is_nan() || an <= 0.0 || !corners_untangled(&xn, &yn) {
         return Err(if an.is_finite() {
             ZoneFailure::Inverted
         } else {
@@ -349,5 +353,103 @@ pub fn node_row(l: &Layout, zones: &[Zone], r: usize, row: &mut [Node], s: Steps
         let (fx, fy) = gather(l, zones, r, i);
         let fix_x = !l.periodic && (i == 0 || i == l.nx);
         advance_node(n, fx, fy, fix_x, s);
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    fn pmma() -> ZoneMaterial {
+        ZoneMaterial {
+            eos: MieGruneisen {
+                rho0_kgpm3: 1186.0,
+                c0_mps: 2600.0,
+                s: 1.5,
+                gamma0: 0.97,
+                b: 0.0,
+            },
+            g: 2.2e9,
+            strength: StrengthModel::ElasticPerfectlyPlastic { yield_pa: 357e6 },
+            p_min: -2e8,
+        }
+    }
+
+    const PH: Physics = Physics {
+        cq: 1.5,
+        cl: 0.1,
+        hourglass: 0.1,
+        cfl: 0.6,
+    };
+
+    fn zone_at_rest(h: f64, m: &ZoneMaterial) -> Zone {
+        let mut z = Zone {
+            rho: m.eos.rho0_kgpm3,
+            area: h * h,
+            mass: m.eos.rho0_kgpm3 * h * h,
+            ..Default::default()
+        };
+        init_zone(&mut z, m, &PH, h);
+        z
+    }
+
+    #[test]
+    fn uniaxial_compression_matches_hand_calculation() {
+        // Top edge moves down by 0.1 % of h in one step: an elastic uniaxial strain
+        // ε = 1e-3, so σ_yy = −(K + 4G/3) ε to first order, and the corner forces balance.
+        let m = pmma();
+        let h = 1e-4;
+        let z = zone_at_rest(h, &m);
+        let dt = 1e-9;
+        let v = 1e-3 * h / dt;
+        let xs = [0.0, h, h, 0.0];
+        let ys = [1e-3 * h, 1e-3 * h, h, h];
+        let vy = [v, v, 0.0, 0.0];
+        let mut zz = z;
+        zz.c = 0.0; // no linear q from the initial sound speed, to isolate the stress
+        let ph = Physics {
+            cq: 0.0,
+            cl: 0.0,
+            ..PH
+        };
+        update_zone(&mut zz, xs, ys, [0.0; 4], vy, dt, &m, &ph).unwrap();
+        let k = m.eos.rho0_kgpm3 * 2600.0f64.powi(2);
+        let expect = -(k + 4.0 / 3.0 * m.g) * 1e-3;
+        let syy = zz.syy - zz.p;
+        assert!(
+            (syy - expect).abs() / expect.abs() < 5e-3,
+            "{syy} vs {expect}"
+        );
+        let (fx, fy): (f64, f64) = (zz.fx.iter().sum(), zz.fy.iter().sum());
+        assert!(fx.abs() < 1e-9 * zz.fy[0].abs() && fy.abs() < 1e-9 * zz.fy[0].abs());
+        // Energy: the work −σ_yy dε per unit volume, to second order.
+        let work = 0.5 * (-syy) * 1e-3 / m.eos.rho0_kgpm3;
+        assert!((zz.e - work).abs() / work < 1e-2, "{} vs {work}", zz.e);
+    }
+
+    #[test]
+    fn tangled_zone_is_reported() {
+        let m = pmma();
+        let h = 1e-4;
+        let mut z = zone_at_rest(h, &m);
+        // Corners 1 and 2 swapped: a bow-tie.
+        let xs = [0.0, h, h, 0.0];
+        let ys = [0.0, h, 0.0, h];
+        let r = update_zone(&mut z, xs, ys, [0.0; 4], [0.0; 4], 1e-9, &m, &PH);
+        assert_eq!(r, Err(ZoneFailure::Inverted));
+        // A NaN position.
+        let mut z = zone_at_rest(h, &m);
+        let r = update_zone(
+            &mut z,
+            [0.0, h, f64::NAN, 0.0],
+            [0.0, 0.0, h, h],
+            [0.0; 4],
+            [0.0; 4],
+            1e-9,
+            &m,
+            &PH,
+        );
+        assert!(r.is_err());
     }
 }

@@ -56,6 +56,8 @@ pub struct Zone {
     pub sxy: f64,
     /// Equivalent plastic strain.
     pub eps_p: f64,
+    /// Equivalent plastic strain rate of the last step (1/s).
+    pub rate_p: f64,
     /// Longitudinal sound speed (m/s).
     pub c: f64,
     /// Stable time step of this zone (s).

@@ -215,7 +215,10 @@ pub fn update_zone(
         let szz = -(sxx + syy);
         let j2 = 1.5 * (sxx * sxx + syy * syy + szz * szz + 2.0 * sxy * sxy);
         let seq = j2.sqrt();
-        let dep = m.strength.return_map(seq, z.eps_p, m.g, dt);
+        let dep = m
+            .strength
+            .return_map_from(seq, z.eps_p, m.g, dt, z.rate_p * dt);
+        z.rate_p = dep / dt;
         if dep > 0.0 {
             let f = ((seq - 3.0 * m.g * dep) / seq).max(0.0);
             sxx *= f;

@@ -168,6 +168,13 @@ impl StrengthModel {
     /// starting from the rate-independent increment (the right of the root) it converges
     /// monotonically, typically in 2–6 iterations. Returns 0 for an elastic trial.
     pub fn return_map(&self, seq_trial: f64, eps_p: f64, g: f64, dt: f64) -> f64 {
+        self.return_map_from(seq_trial, eps_p, g, dt, 0.0)
+    }
+
+    /// [`StrengthModel::return_map`] with a starting guess (e.g. the previous step's
+    /// plastic rate × dt): Newton on a concave function overshoots at most once from the
+    /// left, then converges monotonically, so any positive guess is safe.
+    pub fn return_map_from(&self, seq_trial: f64, eps_p: f64, g: f64, dt: f64, guess: f64) -> f64 {
         let h = self.hardening(eps_p);
         if seq_trial <= h || g <= 0.0 {
             return 0.0;
@@ -177,19 +184,20 @@ impl StrengthModel {
             return hi;
         }
         let tol = 1e-9 * seq_trial;
-        let mut x = hi.ln();
-        let mut d = hi;
-        for it in 0..50 {
+        let x_hi = hi.ln();
+        let mut d = if guess > 0.0 && guess < hi { guess } else { hi };
+        let mut x = d.ln();
+        for _ in 0..50 {
             let rate = d / dt;
             let (rf, drf) = self.rate_factor(rate);
             let r = seq_trial - 3.0 * g * d - h * rf;
-            if r.abs() <= tol || (it == 0 && r >= 0.0) {
+            if r.abs() <= tol || (d == hi && r >= 0.0) {
                 return d;
             }
             let dr = -3.0 * g * d - h * drf * rate;
             let step = r / dr;
-            x -= step;
-            d = x.exp();
+            x = (x - step).min(x_hi);
+            d = if x == x_hi { hi } else { x.exp() };
             if step.abs() < 1e-12 {
                 break;
             }
@@ -316,6 +324,11 @@ mod tests {
         let resid = trial - 3.0 * g * d - yh * m.flow_stress(eps, d / dt) / yh;
         assert!(d > 0.0 && resid.abs() < 1e-6 * trial, "d {d} resid {resid}");
         assert_eq!(m.return_map(100e6, eps, g, dt), 0.0);
+        // Any starting guess converges to the same root.
+        for guess in [1e-12, 1e-6, d, 1e-2, 1.0] {
+            let dg = m.return_map_from(trial, eps, g, dt, guess);
+            assert!((dg - d).abs() <= 1e-6 * d, "guess {guess}: {dg} vs {d}");
+        }
     }
 
     #[test]

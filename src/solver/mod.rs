@@ -269,6 +269,12 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
         warnings.push(format!("target.width_m rounded to {} m", nx as f64 * cell));
     }
     let periodic = !two_d || sv.lateral_boundary == LateralBoundary::Periodic;
+    if sv.output_interval_s > 10e-9 {
+        warnings.push(format!(
+            "solver.output_interval_s = {} s is coarser than the 10 ns the renderer expects",
+            sv.output_interval_s
+        ));
+    }
 
     let mut target_mat = vec![1u16; nx * nyt];
     let (mut placed_fraction, mut achieved_fraction, mut centres) = (0.0, 0.0, Vec::new());

@@ -75,9 +75,7 @@ impl ZoneFailure {
     /// Human-readable reason.
     pub fn describe(&self) -> &'static str {
         match self {
-            ZoneFailure::Inverted => {
-                "zone inverted (non-positive area or a corner turned inside out)"
-            }
+            ZoneFailure::Inverted => "zone inverted (non-positive area or tangled corners)",
             ZoneFailure::NotFinite => "a non-finite value (NaN or infinity) appeared",
             ZoneFailure::EosRange => "compression beyond the Mie-Grüneisen range (η ≥ 0.95/S)",
         }

@@ -252,9 +252,9 @@ pub fn update_zone(
     z.sxy = sxy;
 
     // Sound speed and stable step at the new state.
-    let d13 = (xn[2] - xn[0]).hypot(yn[2] - yn[0]);
-    let d24 = (xn[3] - xn[1]).hypot(yn[3] - yn[1]);
-    sound_and_dt(z, m, ph, an / d13.max(d24), an.sqrt(), d);
+    let d13 = (xn[2] - xn[0]).powi(2) + (yn[2] - yn[0]).powi(2);
+    let d24 = (xn[3] - xn[1]).powi(2) + (yn[3] - yn[1]).powi(2);
+    sound_and_dt(z, m, ph, an / d13.max(d24).sqrt(), an.sqrt(), d);
 
     // Corner forces for the next node update: stress part.
     let pq = p + q;

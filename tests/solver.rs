@@ -275,6 +275,16 @@ fn two_d_kernel_equals_column_for_homogeneous_target() {
     for (a, b) in col.ufs_mps.iter().zip(&two.ufs_mps) {
         assert!((a - b).abs() <= TOL_SAME * 499.2, "{a} vs {b}");
     }
+    // Symmetric (mirror) sides give the same planar answer, with 26 surface nodes.
+    let s3 = s2.replace(
+        "force_2d = true",
+        "force_2d = true\nlateral_boundary = \"symmetric\"",
+    );
+    let sym = run(&scene(&s3));
+    assert_eq!(sym.surface_nodes, 26);
+    for (a, b) in col.ufs_mps.iter().zip(&sym.ufs_mps) {
+        assert!((a - b).abs() <= TOL_SAME * 499.2, "symmetric: {a} vs {b}");
+    }
 }
 
 fn meso_scene(inclusion: &str, v: f64, threads: usize) -> String {

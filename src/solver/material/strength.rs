@@ -175,6 +175,15 @@ impl StrengthModel {
     /// plastic rate × dt): Newton on a concave function overshoots at most once from the
     /// left, then converges monotonically, so any positive guess is safe.
     pub fn return_map_from(&self, seq_trial: f64, eps_p: f64, g: f64, dt: f64, guess: f64) -> f64 {
+        // Cheap elastic test first: A bounds the hardening from below.
+        let a = match *self {
+            StrengthModel::None => 0.0,
+            StrengthModel::ElasticPerfectlyPlastic { yield_pa } => yield_pa,
+            StrengthModel::JohnsonCook { a_pa, .. } | StrengthModel::CowperSymonds { a_pa, .. } => a_pa,
+        };
+        if seq_trial <= a {
+            return 0.0;
+        }
         let h = self.hardening(eps_p);
         if seq_trial <= h || g <= 0.0 {
             return 0.0;

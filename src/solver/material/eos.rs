@@ -154,6 +154,26 @@ mod tests {
         assert!((fd - c2).abs() / c2 < 1e-6, "{fd} vs {c2}");
     }
 
+    proptest::proptest! {
+        /// c² against a central finite difference along the isentrope, over compressions
+        /// from 5 % tension to η = 0.4 and energies up to 1 MJ/kg.
+        #[test]
+        fn sound_speed_is_the_isentropic_derivative(eta in -0.05f64..0.4, e in 0.0f64..1e6) {
+            let m = pmma();
+            let rho = m.rho0_kgpm3 / (1.0 - eta);
+            let p = m.pressure(rho, e).unwrap();
+            let h = 1e-6 * rho;
+            let pp = m.pressure(rho + h, e + p / (rho * rho) * h).unwrap();
+            let pm = m.pressure(rho - h, e - p / (rho * rho) * h).unwrap();
+            let fd = (pp - pm) / (2.0 * h);
+            let c2 = m.bulk_sound_speed_sq(rho, e, p);
+            // Below the floor (0.1 C0²) the function is clamped on purpose.
+            if fd > 0.1 * m.c0_mps * m.c0_mps && eta.abs() > 1e-4 {
+                proptest::prop_assert!((fd - c2).abs() <= 1e-5 * c2, "{} vs {}", fd, c2);
+            }
+        }
+    }
+
     #[test]
     fn beyond_limit_compression_is_rejected() {
         let m = pmma();

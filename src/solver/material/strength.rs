@@ -179,7 +179,9 @@ impl StrengthModel {
         let a = match *self {
             StrengthModel::None => 0.0,
             StrengthModel::ElasticPerfectlyPlastic { yield_pa } => yield_pa,
-            StrengthModel::JohnsonCook { a_pa, .. } | StrengthModel::CowperSymonds { a_pa, .. } => a_pa,
+            StrengthModel::JohnsonCook { a_pa, .. } | StrengthModel::CowperSymonds { a_pa, .. } => {
+                a_pa
+            }
         };
         if seq_trial <= a {
             return 0.0;

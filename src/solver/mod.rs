@@ -35,7 +35,8 @@ use serde::Serialize;
 use crate::{Error, Result};
 use material::{Material, StrengthModel};
 use mesh::Mesh;
-use scene::{LateralBoundary, Scene};
+use scene::LateralBoundary;
+pub use scene::Scene;
 use step::{Physics, Steps, ZoneMaterial};
 
 /// Run-time options that are not part of the scene.

@@ -120,7 +120,22 @@ fn corners_untangled(x: &[f64; 4], y: &[f64; 4]) -> bool {
 /// Sound speed and stable time step of a zone in its current state.
 #[inline]
 pub fn sound_and_dt(z: &mut Zone, m: &ZoneMaterial, ph: &Physics, lmin: f64, l: f64, d: f64) {
-    let c2 = m.eos.bulk_sound_speed_sq(z.rho, z.e, z.p) + 4.0 / 3.0 * m.g / z.rho;
+    let cb2 = m.eos.bulk_sound_speed_sq(z.rho, z.e, z.p);
+    set_sound_and_dt(z, cb2, m, ph, lmin, l, d);
+}
+
+/// Sound speed and stable time step from the bulk sound speed squared `cb2`.
+#[inline]
+fn set_sound_and_dt(
+    z: &mut Zone,
+    cb2: f64,
+    m: &ZoneMaterial,
+    ph: &Physics,
+    lmin: f64,
+    l: f64,
+    d: f64,
+) {
+    let c2 = cb2 + 4.0 / 3.0 * m.g / z.rho;
     let c = c2.sqrt();
     z.c = c;
     let beta = ph.cl * c
@@ -231,7 +246,10 @@ pub fn update_zone(
 
     // Energy and pressure (exact for p linear in e).
     let dv = 1.0 / rho_new - 1.0 / rho_old;
-    let (pa, pb) = m.eos.linear_in_e(rho_new).ok_or(ZoneFailure::EosRange)?;
+    let (pa, pb, dpa, dpb) = m
+        .eos
+        .linear_in_e_with_slopes(rho_new)
+        .ok_or(ZoneFailure::EosRange)?;
     let e0 = z.e + de_dev + de_hg;
     let mut e = (e0 - (0.5 * (z.p + pa) + q) * dv) / (1.0 + 0.5 * pb * dv);
     let mut p = pa + pb * e;
@@ -254,7 +272,8 @@ pub fn update_zone(
     // Sound speed and stable step at the new state.
     let d13 = (xn[2] - xn[0]).powi(2) + (yn[2] - yn[0]).powi(2);
     let d24 = (xn[3] - xn[1]).powi(2) + (yn[3] - yn[1]).powi(2);
-    sound_and_dt(z, m, ph, an / d13.max(d24).sqrt(), an.sqrt(), d);
+    let cb2 = (dpa + dpb * e + p * pb / (rho_new * rho_new)).max(0.1 * m.eos.c0_mps * m.eos.c0_mps);
+    set_sound_and_dt(z, cb2, m, ph, an / d13.max(d24).sqrt(), an.sqrt(), d);
 
     // Corner forces for the next node update: stress part.
     let pq = p + q;

@@ -49,20 +49,34 @@ impl MieGruneisen {
     /// EOS range, see [`MieGruneisen::eta_max`]).
     #[inline]
     pub fn linear_in_e(&self, rho: f64) -> Option<(f64, f64)> {
-        let eta = 1.0 - self.rho0_kgpm3 / rho;
+        self.linear_in_e_with_slopes(rho).map(|(a, b, _, _)| (a, b))
+    }
+
+    /// `(A, B, dA/dρ, dB/dρ)` of `p = A(ρ) + B(ρ)·e`, so that the adiabatic sound speed
+    /// is `c² = dA/dρ + e dB/dρ + p B/ρ²` without a second evaluation.
+    #[inline]
+    pub fn linear_in_e_with_slopes(&self, rho: f64) -> Option<(f64, f64, f64, f64)> {
+        let r0 = self.rho0_kgpm3;
+        let eta = 1.0 - r0 / rho;
         if eta.is_nan() || eta >= self.eta_max() {
             return None;
         }
-        let k0 = self.rho0_kgpm3 * self.c0_mps * self.c0_mps;
-        let ph = if eta > 0.0 {
+        let k0 = r0 * self.c0_mps * self.c0_mps;
+        let (ph, dph) = if eta > 0.0 {
             let d = 1.0 - self.s * eta;
-            k0 * eta / (d * d)
+            let id2 = 1.0 / (d * d);
+            (k0 * eta * id2, k0 * (1.0 + self.s * eta) * id2 / d)
         } else {
-            k0 * eta
+            (k0 * eta, k0)
         };
-        let eh = ph * eta / (2.0 * self.rho0_kgpm3);
-        let gr = self.gamma0 * self.rho0_kgpm3 + self.b * (rho - self.rho0_kgpm3);
-        Some((ph - gr * eh, gr))
+        let half_r0 = 0.5 / r0;
+        let eh = ph * eta * half_r0;
+        let deh = (dph * eta + ph) * half_r0;
+        let gr = self.gamma0 * r0 + self.b * (rho - r0);
+        let deta = r0 / (rho * rho);
+        let a = ph - gr * eh;
+        let da = (dph - gr * deh) * deta - self.b * eh;
+        Some((a, gr, da, self.b))
     }
 
     /// Pressure at density `rho` and specific energy `e`.
@@ -171,6 +185,22 @@ mod tests {
             if fd > 0.1 * m.c0_mps * m.c0_mps && eta.abs() > 1e-4 {
                 proptest::prop_assert!((fd - c2).abs() <= 1e-5 * c2, "{} vs {}", fd, c2);
             }
+        }
+    }
+
+    #[test]
+    fn slopes_give_the_same_sound_speed() {
+        let m = pmma();
+        for (eta, e) in [(0.1, 1e4), (0.3, 2e5), (-0.02, 5e3)] {
+            let rho = m.rho0_kgpm3 / (1.0 - eta);
+            let (a, b, da, db) = m.linear_in_e_with_slopes(rho).unwrap();
+            let p = a + b * e;
+            let c2 = da + db * e + p * b / (rho * rho);
+            let reference = m.bulk_sound_speed_sq(rho, e, p);
+            assert!(
+                (c2 - reference).abs() <= 1e-12 * reference,
+                "{c2} vs {reference}"
+            );
         }
     }
 

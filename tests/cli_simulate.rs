@@ -113,3 +113,41 @@ fn bad_scenes_exit_2_naming_file_and_problem() {
             );
     }
 }
+
+#[test]
+fn failed_run_exits_2_and_keeps_its_record() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let text = r#"
+[impact]
+flyer = "Cu"
+flyer_thickness_m = 1e-3
+velocity_mps = 30000
+[target]
+material = "PMMA"
+thickness_m = 1e-3
+width_m = 1e-3
+[solver]
+cell_m = 20e-6
+end_time_s = 0.5e-6
+strength = false
+[materials.PMMA]
+s = 3.0
+"#;
+    let scene = write(tmp.path(), "fails.toml", text);
+    let out = tmp.path().join("out");
+    bin()
+        .args(["--quiet", "simulate"])
+        .arg(&scene)
+        .arg("-o")
+        .arg(&out)
+        .assert()
+        .code(2)
+        .stderr(predicate::str::contains("PMMA").and(predicate::str::contains("zone")));
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json")).expect("summary"))
+            .expect("json");
+    let err = summary["error"].as_str().expect("error recorded");
+    assert!(err.contains("PMMA"), "{err}");
+    assert!(summary["reached_time_s"].as_f64().expect("time") < 0.5e-6);
+    assert!(out.join("profile.csv").exists());
+}

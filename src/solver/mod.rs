@@ -140,6 +140,10 @@ pub struct RunSummary {
     pub energy: EnergyBalance,
     /// Non-fatal notes (rounded thicknesses, ...).
     pub warnings: Vec<String>,
+    /// Time the run reached (s); below `end_time_s` when it failed.
+    pub reached_time_s: f64,
+    /// Why the run stopped early (`null` when it completed).
+    pub error: Option<String>,
 }
 
 /// Everything a run produces.
@@ -202,8 +206,22 @@ fn energies(mesh: &Mesh) -> Energies {
     }
 }
 
-/// Run a scene.
+/// Run a scene. A run that reaches an invalid state returns
+/// [`Error::SimulationFailed`] (see [`simulate_partial`] to keep what was computed).
 pub fn simulate(scene: &Scene, opts: &RunOptions) -> Result<SimulationResult> {
+    match simulate_partial(scene, opts)? {
+        (r, None) => Ok(r),
+        (_, Some(e)) => Err(e),
+    }
+}
+
+/// Run a scene and keep the record up to a failure: the outer error is bad input; the
+/// inner `Some(error)` says the run stopped early (the result then ends at the last
+/// output time before the failure, and its summary carries the message).
+pub fn simulate_partial(
+    scene: &Scene,
+    opts: &RunOptions,
+) -> Result<(SimulationResult, Option<Error>)> {
     scene.validate()?;
     let threads = opts.threads.unwrap_or(scene.solver.threads);
     let pool = rayon::ThreadPoolBuilder::new()
@@ -214,7 +232,11 @@ pub fn simulate(scene: &Scene, opts: &RunOptions) -> Result<SimulationResult> {
     pool.install(|| run(scene, opts, threads_used))
 }
 
-fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationResult> {
+fn run(
+    scene: &Scene,
+    opts: &RunOptions,
+    threads: usize,
+) -> Result<(SimulationResult, Option<Error>)> {
     let started = Instant::now();
     let sv = &scene.solver;
     let mut warnings = Vec::new();
@@ -360,6 +382,7 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
 
     let min_rows = (4096 / nx).max(1);
     let mut t = 0.0f64;
+    let mut failure: Option<Error> = None;
     let mut k_out = 0usize;
     let mut k_snap = 0usize;
     let mut dt_cfl = mesh
@@ -489,7 +512,7 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
                     } else {
                         ("target", jz - nyf)
                     };
-                    return Err(Error::SimulationFailed {
+                    failure = Some(Error::SimulationFailed {
                         column: i,
                         row,
                         part: part.to_string(),
@@ -497,6 +520,7 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
                         material: mat.clone(),
                         reason: f.describe().to_string(),
                     });
+                    break;
                 }
             }
         }
@@ -508,10 +532,11 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
             pb.set_message(format!("t = {:.3} µs", t * 1e6));
         }
         if !(dt_cfl > 0.0 && dt_cfl.is_finite()) {
-            return Err(Error::invalid(
+            failure = Some(Error::invalid(
                 "solver time step",
                 format!("collapsed to {dt_cfl} s at t = {t} s"),
             ));
+            break;
         }
     }
     pb.finish_and_clear();
@@ -549,8 +574,10 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
             final_momentum: ef.momentum,
         },
         warnings,
+        reached_time_s: times.last().copied().unwrap_or(0.0),
+        error: failure.as_ref().map(|e| e.to_string()),
     };
-    Ok(SimulationResult {
+    let result = SimulationResult {
         times_s: times,
         surface_nodes: n_fs,
         surface_x0_m: surface_x0,
@@ -561,7 +588,8 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
         inclusion_radius_m: inc_spec.map_or(0.0, |i| 0.5 * i.diameter_m),
         materials: mats.iter().map(|m| m.name.clone()).collect(),
         summary,
-    })
+    };
+    Ok((result, failure))
 }
 
 /// Shock metrics of a run's mean profile ([`crate::metrics::analyze`]) with the target's
@@ -596,10 +624,14 @@ pub fn simulate_file(
     opts: &RunOptions,
 ) -> Result<RunSummary> {
     let scene = Scene::load(scene_path)?;
-    let res = simulate(&scene, opts).map_err(|e| e.in_file(scene_path))?;
+    let (res, failure) = simulate_partial(&scene, opts).map_err(|e| e.in_file(scene_path))?;
     let metrics = profile_metrics(&scene, &res)
         .map_err(|e| e.to_string())
         .and_then(|m| serde_json::to_value(m).map_err(|e| e.to_string()));
+    // A failed run still leaves its record up to the failure (summary.json says why).
     output::write(&res, out_dir, metrics)?;
-    Ok(res.summary)
+    match failure {
+        None => Ok(res.summary),
+        Some(e) => Err(e.in_file(scene_path)),
+    }
 }

@@ -203,10 +203,12 @@ pub fn update_zone(
             ZoneFailure::NotFinite
         });
     }
-    let rho_old = z.rho;
-    let rho_new = z.mass / an;
-    let rho_mid = z.mass / am;
+    let inv_mass = 1.0 / z.mass;
+    let ia = 1.0 / an;
+    let rho_new = z.mass * ia;
+    let rho_mid = z.mass * inv;
     let lm = am.sqrt();
+    let ln_ = an.sqrt();
 
     // Artificial viscosity at n+½.
     let q = if d < 0.0 {
@@ -240,12 +242,14 @@ pub fn update_zone(
             z.eps_p += dep;
         }
     }
-    let de_dev =
-        dt / rho_mid * (0.5 * (sxx + sxx0) * dxx + 0.5 * (syy + syy0) * dyy + (sxy + sxy0) * dxy);
-    let de_hg = z.hg_power * dt / z.mass;
+    let de_dev = dt
+        * am
+        * inv_mass
+        * (0.5 * (sxx + sxx0) * dxx + 0.5 * (syy + syy0) * dyy + (sxy + sxy0) * dxy);
+    let de_hg = z.hg_power * dt * inv_mass;
 
-    // Energy and pressure (exact for p linear in e).
-    let dv = 1.0 / rho_new - 1.0 / rho_old;
+    // Energy and pressure (exact for p linear in e); specific volume is area / mass.
+    let dv = (an - z.area) * inv_mass;
     let (pa, pb, dpa, dpb) = m
         .eos
         .linear_in_e_with_slopes(rho_new)
@@ -272,8 +276,9 @@ pub fn update_zone(
     // Sound speed and stable step at the new state.
     let d13 = (xn[2] - xn[0]).powi(2) + (yn[2] - yn[0]).powi(2);
     let d24 = (xn[3] - xn[1]).powi(2) + (yn[3] - yn[1]).powi(2);
-    let cb2 = (dpa + dpb * e + p * pb / (rho_new * rho_new)).max(0.1 * m.eos.c0_mps * m.eos.c0_mps);
-    set_sound_and_dt(z, cb2, m, ph, an / d13.max(d24).sqrt(), an.sqrt(), d);
+    let cb2 = (dpa + dpb * e + p * pb * (an * inv_mass) * (an * inv_mass))
+        .max(0.1 * m.eos.c0_mps * m.eos.c0_mps);
+    set_sound_and_dt(z, cb2, m, ph, an / d13.max(d24).sqrt(), ln_, d);
 
     // Corner forces for the next node update: stress part.
     let pq = p + q;
@@ -288,7 +293,6 @@ pub fn update_zone(
         const GAMMA: [f64; 4] = [1.0, -1.0, 1.0, -1.0];
         let gx = xn[0] - xn[1] + xn[2] - xn[3];
         let gy = yn[0] - yn[1] + yn[2] - yn[3];
-        let ia = 1.0 / an;
         let mut gam = [0.0; 4];
         let (mut qx, mut qy) = (0.0, 0.0);
         for a in 0..4 {
@@ -296,7 +300,7 @@ pub fn update_zone(
             qx += gam[a] * vx[a];
             qy += gam[a] * vy[a];
         }
-        let coef = 0.25 * ph.hourglass * rho_new * z.c * an.sqrt();
+        let coef = 0.25 * ph.hourglass * rho_new * z.c * ln_;
         for a in 0..4 {
             z.fx[a] -= coef * qx * gam[a];
             z.fy[a] -= coef * qy * gam[a];

@@ -34,6 +34,7 @@
 #![warn(clippy::unwrap_used)]
 
 pub mod calibration;
+pub mod correlation;
 pub mod error;
 pub mod io;
 pub mod kinematics;

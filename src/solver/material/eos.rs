@@ -20,7 +20,7 @@
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MieGruneisen {
     /// Reference density ρ0 (kg/m³).
-    pub rho0_kgm3: f64,
+    pub rho0_kgpm3: f64,
     /// Bulk sound speed C0 (m/s), the intercept of `Us = C0 + S·up`.
     pub c0_mps: f64,
     /// Slope S of `Us = C0 + S·up`.
@@ -49,20 +49,34 @@ impl MieGruneisen {
     /// EOS range, see [`MieGruneisen::eta_max`]).
     #[inline]
     pub fn linear_in_e(&self, rho: f64) -> Option<(f64, f64)> {
-        let eta = 1.0 - self.rho0_kgm3 / rho;
+        self.linear_in_e_with_slopes(rho).map(|(a, b, _, _)| (a, b))
+    }
+
+    /// `(A, B, dA/dρ, dB/dρ)` of `p = A(ρ) + B(ρ)·e`, so that the adiabatic sound speed
+    /// is `c² = dA/dρ + e dB/dρ + p B/ρ²` without a second evaluation.
+    #[inline]
+    pub fn linear_in_e_with_slopes(&self, rho: f64) -> Option<(f64, f64, f64, f64)> {
+        let r0 = self.rho0_kgpm3;
+        let eta = 1.0 - r0 / rho;
         if eta.is_nan() || eta >= self.eta_max() {
             return None;
         }
-        let k0 = self.rho0_kgm3 * self.c0_mps * self.c0_mps;
-        let ph = if eta > 0.0 {
+        let k0 = r0 * self.c0_mps * self.c0_mps;
+        let (ph, dph) = if eta > 0.0 {
             let d = 1.0 - self.s * eta;
-            k0 * eta / (d * d)
+            let id2 = 1.0 / (d * d);
+            (k0 * eta * id2, k0 * (1.0 + self.s * eta) * id2 / d)
         } else {
-            k0 * eta
+            (k0 * eta, k0)
         };
-        let eh = ph * eta / (2.0 * self.rho0_kgm3);
-        let gr = self.gamma0 * self.rho0_kgm3 + self.b * (rho - self.rho0_kgm3);
-        Some((ph - gr * eh, gr))
+        let half_r0 = 0.5 / r0;
+        let eh = ph * eta * half_r0;
+        let deh = (dph * eta + ph) * half_r0;
+        let gr = self.gamma0 * r0 + self.b * (rho - r0);
+        let deta = r0 / (rho * rho);
+        let a = ph - gr * eh;
+        let da = (dph - gr * deh) * deta - self.b * eh;
+        Some((a, gr, da, self.b))
     }
 
     /// Pressure at density `rho` and specific energy `e`.
@@ -74,7 +88,7 @@ impl MieGruneisen {
     /// a tenth of `C0²` so a zone in deep tension keeps a usable signal speed.
     #[inline]
     pub fn bulk_sound_speed_sq(&self, rho: f64, e: f64, p: f64) -> f64 {
-        let r0 = self.rho0_kgm3;
+        let r0 = self.rho0_kgpm3;
         let eta = 1.0 - r0 / rho;
         let k0 = r0 * self.c0_mps * self.c0_mps;
         let (ph, dph) = if eta > 0.0 {
@@ -100,7 +114,7 @@ impl MieGruneisen {
 
     /// Hugoniot stress `ρ0 (C0 + S·up) up` for particle velocity `up`.
     pub fn hugoniot_stress(&self, up_mps: f64) -> f64 {
-        self.rho0_kgm3 * self.shock_velocity(up_mps) * up_mps
+        self.rho0_kgpm3 * self.shock_velocity(up_mps) * up_mps
     }
 }
 
@@ -111,7 +125,7 @@ mod tests {
 
     fn pmma() -> MieGruneisen {
         MieGruneisen {
-            rho0_kgm3: 1186.0,
+            rho0_kgpm3: 1186.0,
             c0_mps: 2600.0,
             s: 1.5,
             gamma0: 0.97,
@@ -122,7 +136,7 @@ mod tests {
     #[test]
     fn reference_state_has_zero_pressure() {
         let m = pmma();
-        let p = m.pressure(m.rho0_kgm3, 0.0).unwrap();
+        let p = m.pressure(m.rho0_kgpm3, 0.0).unwrap();
         assert!(p.abs() < 1e-6);
     }
 
@@ -133,7 +147,7 @@ mod tests {
         let up = 400.0;
         let us = m.shock_velocity(up);
         let eta: f64 = up / us;
-        let rho = m.rho0_kgm3 / (1.0 - eta);
+        let rho = m.rho0_kgpm3 / (1.0 - eta);
         let p_rh = m.hugoniot_stress(up);
         let e_h = 0.5 * up * up;
         let p = m.pressure(rho, e_h).unwrap();
@@ -154,9 +168,45 @@ mod tests {
         assert!((fd - c2).abs() / c2 < 1e-6, "{fd} vs {c2}");
     }
 
+    proptest::proptest! {
+        /// c² against a central finite difference along the isentrope, over compressions
+        /// from 5 % tension to η = 0.4 and energies up to 1 MJ/kg.
+        #[test]
+        fn sound_speed_is_the_isentropic_derivative(eta in -0.05f64..0.4, e in 0.0f64..1e6) {
+            let m = pmma();
+            let rho = m.rho0_kgpm3 / (1.0 - eta);
+            let p = m.pressure(rho, e).unwrap();
+            let h = 1e-6 * rho;
+            let pp = m.pressure(rho + h, e + p / (rho * rho) * h).unwrap();
+            let pm = m.pressure(rho - h, e - p / (rho * rho) * h).unwrap();
+            let fd = (pp - pm) / (2.0 * h);
+            let c2 = m.bulk_sound_speed_sq(rho, e, p);
+            // Below the floor (0.1 C0²) the function is clamped on purpose.
+            if fd > 0.1 * m.c0_mps * m.c0_mps && eta.abs() > 1e-4 {
+                proptest::prop_assert!((fd - c2).abs() <= 1e-5 * c2, "{} vs {}", fd, c2);
+            }
+        }
+    }
+
+    #[test]
+    fn slopes_give_the_same_sound_speed() {
+        let m = pmma();
+        for (eta, e) in [(0.1, 1e4), (0.3, 2e5), (-0.02, 5e3)] {
+            let rho = m.rho0_kgpm3 / (1.0 - eta);
+            let (a, b, da, db) = m.linear_in_e_with_slopes(rho).unwrap();
+            let p = a + b * e;
+            let c2 = da + db * e + p * b / (rho * rho);
+            let reference = m.bulk_sound_speed_sq(rho, e, p);
+            assert!(
+                (c2 - reference).abs() <= 1e-12 * reference,
+                "{c2} vs {reference}"
+            );
+        }
+    }
+
     #[test]
     fn beyond_limit_compression_is_rejected() {
         let m = pmma();
-        assert!(m.linear_in_e(m.rho0_kgm3 / (1.0 - 0.99 / m.s)).is_none());
+        assert!(m.linear_in_e(m.rho0_kgpm3 / (1.0 - 0.99 / m.s)).is_none());
     }
 }

@@ -13,7 +13,8 @@
 //!   implementation that the study used take `1/p`, which is what is coded here.
 //!
 //! `ε̇` is the equivalent plastic strain rate. The radial return solves the consistency
-//! condition `σ_trial − 3G Δεp = Y(εp + Δεp, Δεp/Δt)` for the plastic increment
+//! condition `σ_trial − 3G Δεp = Y(εp, Δεp/Δt)` for the plastic increment (hardening
+//! at the start of the step, the rate term implicit)
 //! (the elasto-viscoplastic return of Ponthot 2002, *Int. J. Plasticity* 18, 91, eqs.
 //! 40–45), see [`StrengthModel::return_map`]. Evaluating the rate term explicitly with
 //! the total or the lagged strain rate instead makes the rate-hardening feed back on
@@ -107,94 +108,112 @@ impl StrengthModel {
         }
     }
 
-    /// Flow stress and its derivatives `(Y, ∂Y/∂εp, ∂Y/∂ε̇)`.
+    /// Strain hardening `A + B εp^n` (the flow stress at a quasi-static rate).
     #[inline]
-    fn flow_and_slopes(&self, eps_p: f64, rate: f64) -> (f64, f64, f64) {
-        let hard_of = |a: f64, b: f64, n: f64| {
-            if b == 0.0 {
-                (a, 0.0)
-            } else {
-                let e = eps_p.max(1e-12);
-                (a + b * e.powf(n), b * n * e.powf(n - 1.0))
-            }
-        };
+    fn hardening(&self, eps_p: f64) -> f64 {
         match *self {
-            StrengthModel::None => (0.0, 0.0, 0.0),
-            StrengthModel::ElasticPerfectlyPlastic { yield_pa } => (yield_pa, 0.0, 0.0),
+            StrengthModel::None => 0.0,
+            StrengthModel::ElasticPerfectlyPlastic { yield_pa } => yield_pa,
+            StrengthModel::JohnsonCook { a_pa, b_pa, n, .. }
+            | StrengthModel::CowperSymonds { a_pa, b_pa, n, .. } => {
+                if b_pa == 0.0 || eps_p <= 0.0 {
+                    a_pa
+                } else {
+                    a_pa + b_pa * eps_p.powf(n)
+                }
+            }
+        }
+    }
+
+    /// Rate factor and its derivative with respect to the rate.
+    #[inline]
+    fn rate_factor(&self, rate: f64) -> (f64, f64) {
+        match *self {
+            StrengthModel::None | StrengthModel::ElasticPerfectlyPlastic { .. } => (1.0, 0.0),
             StrengthModel::JohnsonCook {
-                a_pa,
-                b_pa,
-                n,
-                c,
-                ref_rate_per_s,
+                c, ref_rate_per_s, ..
             } => {
-                let (h, dh) = hard_of(a_pa, b_pa, n);
-                let r = rate / ref_rate_per_s;
-                let (f, df) = if r > 1.0 {
-                    (1.0 + c * r.ln(), c / rate)
+                if rate > ref_rate_per_s {
+                    (1.0 + c * (rate / ref_rate_per_s).ln(), c / rate)
                 } else {
                     (1.0, 0.0)
-                };
-                (h * f, dh * f, h * df)
+                }
             }
             StrengthModel::CowperSymonds {
-                a_pa,
-                b_pa,
-                n,
                 d,
                 p,
                 ref_rate_per_s,
+                ..
             } => {
-                let (h, dh) = hard_of(a_pa, b_pa, n);
                 let k = d * ref_rate_per_s;
                 let r = (rate / k).max(0.0);
-                let f = 1.0 + r.powf(1.0 / p);
-                let df = if r > 0.0 {
-                    r.powf(1.0 / p - 1.0) / (p * k)
+                if r <= 0.0 {
+                    (1.0, 0.0)
+                } else if p == 2.0 {
+                    let q = r.sqrt();
+                    (1.0 + q, 0.5 / (q * k))
                 } else {
-                    0.0
-                };
-                (h * f, dh * f, h * df)
+                    let q = r.powf(1.0 / p);
+                    (1.0 + q, q / (p * r * k))
+                }
             }
         }
     }
 
     /// Plastic increment `Δεp ≥ 0` that returns a trial stress `seq_trial` (von Mises,
     /// Pa) to the rate-dependent yield surface over a step `dt`, for shear modulus `g`:
-    /// the root of `seq_trial − 3GΔ − Y(εp + Δ, Δ/dt)`, which decreases monotonically in Δ.
-    /// Safeguarded Newton inside a shrinking bracket; returns 0 when the trial is elastic.
+    /// the root of `seq_trial − 3GΔ − Y_h(εp) R(Δ/dt)`, with the strain hardening `Y_h`
+    /// taken at the start of the step and the rate factor `R` implicit. Newton runs in
+    /// `x = ln Δ`, where the residual is concave and decreasing for both rate laws, so
+    /// starting from the rate-independent increment (the right of the root) it converges
+    /// monotonically, typically in 2–6 iterations. Returns 0 for an elastic trial.
     pub fn return_map(&self, seq_trial: f64, eps_p: f64, g: f64, dt: f64) -> f64 {
-        let y0 = self.flow_stress(eps_p, 0.0);
-        if seq_trial <= y0 || g <= 0.0 {
+        self.return_map_from(seq_trial, eps_p, g, dt, 0.0)
+    }
+
+    /// [`StrengthModel::return_map`] with a starting guess (e.g. the previous step's
+    /// plastic rate × dt): Newton on a concave function overshoots at most once from the
+    /// left, then converges monotonically, so any positive guess is safe.
+    pub fn return_map_from(&self, seq_trial: f64, eps_p: f64, g: f64, dt: f64, guess: f64) -> f64 {
+        // Cheap elastic test first: A bounds the hardening from below.
+        let a = match *self {
+            StrengthModel::None => 0.0,
+            StrengthModel::ElasticPerfectlyPlastic { yield_pa } => yield_pa,
+            StrengthModel::JohnsonCook { a_pa, .. } | StrengthModel::CowperSymonds { a_pa, .. } => {
+                a_pa
+            }
+        };
+        if seq_trial <= a {
             return 0.0;
         }
-        let f = |d: f64| {
-            let (y, dye, dyr) = self.flow_and_slopes(eps_p + d, d / dt);
-            (seq_trial - 3.0 * g * d - y, -3.0 * g - dye - dyr / dt)
-        };
-        let (mut lo, mut hi) = (0.0, (seq_trial - y0) / (3.0 * g));
-        let mut d = hi;
-        for _ in 0..60 {
-            let (r, dr) = f(d);
-            if r.abs() <= 1e-10 * seq_trial {
+        let h = self.hardening(eps_p);
+        if seq_trial <= h || g <= 0.0 {
+            return 0.0;
+        }
+        let hi = (seq_trial - h) / (3.0 * g);
+        if matches!(self, StrengthModel::ElasticPerfectlyPlastic { .. }) {
+            return hi;
+        }
+        let tol = 1e-9 * seq_trial;
+        let x_hi = hi.ln();
+        let mut d = if guess > 0.0 && guess < hi { guess } else { hi };
+        let mut x = d.ln();
+        for _ in 0..50 {
+            let rate = d / dt;
+            let (rf, drf) = self.rate_factor(rate);
+            let r = seq_trial - 3.0 * g * d - h * rf;
+            if r.abs() <= tol || (d == hi && r >= 0.0) {
                 return d;
             }
-            if r > 0.0 {
-                lo = d;
-            } else {
-                hi = d;
-            }
-            let newton = d - r / dr;
-            d = if dr < 0.0 && newton > lo && newton < hi {
-                newton
-            } else {
-                0.5 * (lo + hi)
-            };
-            if hi - lo <= 1e-14 * hi {
-                return d;
+            let dr = -3.0 * g * d - h * drf * rate;
+            let step = r / dr;
+            x = (x - step).min(x_hi);
+            d = if x == x_hi { hi } else { x.exp() };
+            if step.abs() < 1e-12 {
+                break;
             }
         }
-        d
+        d.min(hi)
     }
 
     /// Flow stress at zero plastic strain and a quasi-static rate.
@@ -311,9 +330,16 @@ mod tests {
         let (g, dt, eps) = (26.9e9, 1e-9, 0.01);
         let trial = 1.5e9;
         let d = m.return_map(trial, eps, g, dt);
-        let resid = trial - 3.0 * g * d - m.flow_stress(eps + d, d / dt);
+        // Hardening at the start of the step, rate factor at the end.
+        let yh = m.flow_stress(eps, 0.0);
+        let resid = trial - 3.0 * g * d - yh * m.flow_stress(eps, d / dt) / yh;
         assert!(d > 0.0 && resid.abs() < 1e-6 * trial, "d {d} resid {resid}");
         assert_eq!(m.return_map(100e6, eps, g, dt), 0.0);
+        // Any starting guess converges to the same root.
+        for guess in [1e-12, 1e-6, d, 1e-2, 1.0] {
+            let dg = m.return_map_from(trial, eps, g, dt, guess);
+            assert!((dg - d).abs() <= 1e-6 * d, "guess {guess}: {dg} vs {d}");
+        }
     }
 
     #[test]

@@ -4,7 +4,8 @@
 //! Feder 1980, *J. Theor. Biol.* 87, 237): candidate centres are drawn uniformly in the
 //! target and accepted if they clear every accepted circle by `diameter + min_gap`,
 //! distances taken periodically across the lateral boundary (x wraps with the strip width),
-//! until the clipped circle area reaches the requested fraction. Circles may be cut by the
+//! until the clipped circle area is as close to the requested fraction as one more
+//! circle can bring it. Circles may be cut by the
 //! impact face and the free surface, as a lapped sample's beads are. A seeded
 //! `Xoshiro256PlusPlus` makes the placement reproducible.
 //!
@@ -104,9 +105,20 @@ pub fn place(
                 }
             }
             if ok {
+                let add = clipped_area(y, r, thickness_m);
+                // Keep the last circle only if it brings the fraction closer to the target.
+                if covered + add - fraction * area > fraction * area - covered {
+                    return Ok(Inclusions {
+                        centres_m: centres,
+                        radius_m: r,
+                        width_m,
+                        thickness_m,
+                        placed_fraction: covered / area,
+                    });
+                }
                 bins[by * nbx + bx].push(centres.len());
                 centres.push((x, y));
-                covered += clipped_area(y, r, thickness_m);
+                covered += add;
                 accepted = true;
                 break;
             }
@@ -247,7 +259,8 @@ mod tests {
                 assert!(d >= 1.05e-3 - 1e-12, "circles {a},{b} at {d}");
             }
         }
-        assert!(inc.placed_fraction >= 0.23);
+        // Within half a circle's share of the strip area (0.785 mm² of 20 mm²).
+        assert!((inc.placed_fraction - 0.23).abs() <= 0.5 * 0.785 / 20.0 + 1e-12);
     }
 
     #[test]

@@ -35,7 +35,8 @@ use serde::Serialize;
 use crate::{Error, Result};
 use material::{Material, StrengthModel};
 use mesh::Mesh;
-use scene::{LateralBoundary, Scene};
+use scene::LateralBoundary;
+pub use scene::Scene;
 use step::{Physics, Steps, ZoneMaterial};
 
 /// Run-time options that are not part of the scene.
@@ -67,7 +68,7 @@ pub const SNAPSHOT_FIELDS: [&str; 13] = [
     "syy_pa",
     "sxy_pa",
     "stress_yy_pa",
-    "density_kgm3",
+    "density_kgpm3",
     "plastic_strain",
     "material",
 ];
@@ -139,6 +140,10 @@ pub struct RunSummary {
     pub energy: EnergyBalance,
     /// Non-fatal notes (rounded thicknesses, ...).
     pub warnings: Vec<String>,
+    /// Time the run reached (s); below `end_time_s` when it failed.
+    pub reached_time_s: f64,
+    /// Why the run stopped early (`null` when it completed).
+    pub error: Option<String>,
 }
 
 /// Everything a run produces.
@@ -201,8 +206,22 @@ fn energies(mesh: &Mesh) -> Energies {
     }
 }
 
-/// Run a scene.
+/// Run a scene. A run that reaches an invalid state returns
+/// [`Error::SimulationFailed`] (see [`simulate_partial`] to keep what was computed).
 pub fn simulate(scene: &Scene, opts: &RunOptions) -> Result<SimulationResult> {
+    match simulate_partial(scene, opts)? {
+        (r, None) => Ok(r),
+        (_, Some(e)) => Err(e),
+    }
+}
+
+/// Run a scene and keep the record up to a failure: the outer error is bad input; the
+/// inner `Some(error)` says the run stopped early (the result then ends at the last
+/// output time before the failure, and its summary carries the message).
+pub fn simulate_partial(
+    scene: &Scene,
+    opts: &RunOptions,
+) -> Result<(SimulationResult, Option<Error>)> {
     scene.validate()?;
     let threads = opts.threads.unwrap_or(scene.solver.threads);
     let pool = rayon::ThreadPoolBuilder::new()
@@ -213,7 +232,11 @@ pub fn simulate(scene: &Scene, opts: &RunOptions) -> Result<SimulationResult> {
     pool.install(|| run(scene, opts, threads_used))
 }
 
-fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationResult> {
+fn run(
+    scene: &Scene,
+    opts: &RunOptions,
+    threads: usize,
+) -> Result<(SimulationResult, Option<Error>)> {
     let started = Instant::now();
     let sv = &scene.solver;
     let mut warnings = Vec::new();
@@ -229,7 +252,7 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
         mats.push(material::resolve(&inc.material, &scene.materials)?);
     }
     let zmats: Vec<ZoneMaterial> = mats.iter().map(|m| zone_material(m, sv.strength)).collect();
-    let rho0: Vec<f64> = mats.iter().map(|m| m.eos.rho0_kgm3).collect();
+    let rho0: Vec<f64> = mats.iter().map(|m| m.eos.rho0_kgpm3).collect();
     let ph = Physics {
         cq: sv.viscosity_quadratic,
         cl: sv.viscosity_linear,
@@ -269,6 +292,12 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
         warnings.push(format!("target.width_m rounded to {} m", nx as f64 * cell));
     }
     let periodic = !two_d || sv.lateral_boundary == LateralBoundary::Periodic;
+    if sv.output_interval_s > 10e-9 {
+        warnings.push(format!(
+            "solver.output_interval_s = {} s is coarser than the 10 ns the renderer expects",
+            sv.output_interval_s
+        ));
+    }
 
     let mut target_mat = vec![1u16; nx * nyt];
     let (mut placed_fraction, mut achieved_fraction, mut centres) = (0.0, 0.0, Vec::new());
@@ -353,6 +382,7 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
 
     let min_rows = (4096 / nx).max(1);
     let mut t = 0.0f64;
+    let mut failure: Option<Error> = None;
     let mut k_out = 0usize;
     let mut k_snap = 0usize;
     let mut dt_cfl = mesh
@@ -482,7 +512,7 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
                     } else {
                         ("target", jz - nyf)
                     };
-                    return Err(Error::SimulationFailed {
+                    failure = Some(Error::SimulationFailed {
                         column: i,
                         row,
                         part: part.to_string(),
@@ -490,6 +520,7 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
                         material: mat.clone(),
                         reason: f.describe().to_string(),
                     });
+                    break;
                 }
             }
         }
@@ -501,10 +532,11 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
             pb.set_message(format!("t = {:.3} µs", t * 1e6));
         }
         if !(dt_cfl > 0.0 && dt_cfl.is_finite()) {
-            return Err(Error::invalid(
+            failure = Some(Error::invalid(
                 "solver time step",
                 format!("collapsed to {dt_cfl} s at t = {t} s"),
             ));
+            break;
         }
     }
     pb.finish_and_clear();
@@ -542,8 +574,10 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
             final_momentum: ef.momentum,
         },
         warnings,
+        reached_time_s: times.last().copied().unwrap_or(0.0),
+        error: failure.as_ref().map(|e| e.to_string()),
     };
-    Ok(SimulationResult {
+    let result = SimulationResult {
         times_s: times,
         surface_nodes: n_fs,
         surface_x0_m: surface_x0,
@@ -554,7 +588,33 @@ fn run(scene: &Scene, opts: &RunOptions, threads: usize) -> Result<SimulationRes
         inclusion_radius_m: inc_spec.map_or(0.0, |i| 0.5 * i.diameter_m),
         materials: mats.iter().map(|m| m.name.clone()).collect(),
         summary,
-    })
+    };
+    Ok((result, failure))
+}
+
+/// Shock metrics of a run's mean profile ([`crate::metrics::analyze`]) with the target's
+/// thickness, the (mixture) initial density and, for a homogeneous target, its C0 and S.
+pub fn profile_metrics(
+    scene: &Scene,
+    res: &SimulationResult,
+) -> Result<crate::metrics::ShockMetrics> {
+    let matrix = material::resolve(&scene.target.material, &scene.materials)?;
+    let f = res.summary.achieved_volume_fraction;
+    let mut cfg = crate::metrics::MetricsConfig::new(
+        res.summary.target_rows as f64 * res.summary.cell_m,
+        matrix.eos.rho0_kgpm3,
+    );
+    match scene.target.inclusions.as_ref().filter(|_| f > 0.0) {
+        Some(inc) => {
+            let m = material::resolve(&inc.material, &scene.materials)?;
+            cfg.rho0_kgpm3 = (1.0 - f) * matrix.eos.rho0_kgpm3 + f * m.eos.rho0_kgpm3;
+        }
+        None => {
+            cfg.c0_mps = Some(matrix.eos.c0_mps);
+            cfg.s = Some(matrix.eos.s);
+        }
+    }
+    crate::metrics::analyze(&res.times_s, &res.ufs_mps, &cfg)
 }
 
 /// `shockdic simulate`: load the scene file, run it, write every output into `out_dir`.
@@ -564,7 +624,14 @@ pub fn simulate_file(
     opts: &RunOptions,
 ) -> Result<RunSummary> {
     let scene = Scene::load(scene_path)?;
-    let res = simulate(&scene, opts).map_err(|e| e.in_file(scene_path))?;
-    output::write(&res, out_dir, serde_json::Value::Null)?;
-    Ok(res.summary)
+    let (res, failure) = simulate_partial(&scene, opts).map_err(|e| e.in_file(scene_path))?;
+    let metrics = profile_metrics(&scene, &res)
+        .map_err(|e| e.to_string())
+        .and_then(|m| serde_json::to_value(m).map_err(|e| e.to_string()));
+    // A failed run still leaves its record up to the failure (summary.json says why).
+    output::write(&res, out_dir, metrics)?;
+    match failure {
+        None => Ok(res.summary),
+        Some(e) => Err(e.in_file(scene_path)),
+    }
 }

@@ -75,9 +75,7 @@ impl ZoneFailure {
     /// Human-readable reason.
     pub fn describe(&self) -> &'static str {
         match self {
-            ZoneFailure::Inverted => {
-                "zone inverted (non-positive area or a corner turned inside out)"
-            }
+            ZoneFailure::Inverted => "zone inverted (non-positive area or tangled corners)",
             ZoneFailure::NotFinite => "a non-finite value (NaN or infinity) appeared",
             ZoneFailure::EosRange => "compression beyond the Mie-Grüneisen range (η ≥ 0.95/S)",
         }
@@ -102,23 +100,42 @@ fn bmatrix(x: &[f64; 4], y: &[f64; 4]) -> ([f64; 4], [f64; 4], f64) {
     (bx, by, a)
 }
 
+/// A quadrilateral is accepted while it is simple: at most one re-entrant corner (a
+/// non-convex but untangled zone still has a positive single-point area); two or more
+/// negative corner cross products mean a bow-tie (tangled) zone.
 #[inline]
-fn corners_convex(x: &[f64; 4], y: &[f64; 4]) -> bool {
+fn corners_untangled(x: &[f64; 4], y: &[f64; 4]) -> bool {
+    let mut bad = 0;
     for a in 0..4 {
         let n = (a + 1) % 4;
         let p = (a + 3) % 4;
         let cross = (x[n] - x[a]) * (y[p] - y[a]) - (y[n] - y[a]) * (x[p] - x[a]);
         if cross <= 0.0 {
-            return false;
+            bad += 1;
         }
     }
-    true
+    bad <= 1
 }
 
 /// Sound speed and stable time step of a zone in its current state.
 #[inline]
 pub fn sound_and_dt(z: &mut Zone, m: &ZoneMaterial, ph: &Physics, lmin: f64, l: f64, d: f64) {
-    let c2 = m.eos.bulk_sound_speed_sq(z.rho, z.e, z.p) + 4.0 / 3.0 * m.g / z.rho;
+    let cb2 = m.eos.bulk_sound_speed_sq(z.rho, z.e, z.p);
+    set_sound_and_dt(z, cb2, m, ph, lmin, l, d);
+}
+
+/// Sound speed and stable time step from the bulk sound speed squared `cb2`.
+#[inline]
+fn set_sound_and_dt(
+    z: &mut Zone,
+    cb2: f64,
+    m: &ZoneMaterial,
+    ph: &Physics,
+    lmin: f64,
+    l: f64,
+    d: f64,
+) {
+    let c2 = cb2 + 4.0 / 3.0 * m.g / z.rho;
     let c = c2.sqrt();
     z.c = c;
     let beta = ph.cl * c
@@ -179,17 +196,19 @@ pub fn update_zone(
 
     // New geometry.
     let (bx, by, an) = bmatrix(&xn, &yn);
-    if an.is_nan() || an <= 0.0 || !corners_convex(&xn, &yn) {
+    if an.is_nan() || an <= 0.0 || !corners_untangled(&xn, &yn) {
         return Err(if an.is_finite() {
             ZoneFailure::Inverted
         } else {
             ZoneFailure::NotFinite
         });
     }
-    let rho_old = z.rho;
-    let rho_new = z.mass / an;
-    let rho_mid = z.mass / am;
+    let inv_mass = 1.0 / z.mass;
+    let ia = 1.0 / an;
+    let rho_new = z.mass * ia;
+    let rho_mid = z.mass * inv;
     let lm = am.sqrt();
+    let ln_ = an.sqrt();
 
     // Artificial viscosity at n+½.
     let q = if d < 0.0 {
@@ -211,7 +230,10 @@ pub fn update_zone(
         let szz = -(sxx + syy);
         let j2 = 1.5 * (sxx * sxx + syy * syy + szz * szz + 2.0 * sxy * sxy);
         let seq = j2.sqrt();
-        let dep = m.strength.return_map(seq, z.eps_p, m.g, dt);
+        let dep = m
+            .strength
+            .return_map_from(seq, z.eps_p, m.g, dt, z.rate_p * dt);
+        z.rate_p = dep / dt;
         if dep > 0.0 {
             let f = ((seq - 3.0 * m.g * dep) / seq).max(0.0);
             sxx *= f;
@@ -220,13 +242,18 @@ pub fn update_zone(
             z.eps_p += dep;
         }
     }
-    let de_dev =
-        dt / rho_mid * (0.5 * (sxx + sxx0) * dxx + 0.5 * (syy + syy0) * dyy + (sxy + sxy0) * dxy);
-    let de_hg = z.hg_power * dt / z.mass;
+    let de_dev = dt
+        * am
+        * inv_mass
+        * (0.5 * (sxx + sxx0) * dxx + 0.5 * (syy + syy0) * dyy + (sxy + sxy0) * dxy);
+    let de_hg = z.hg_power * dt * inv_mass;
 
-    // Energy and pressure (exact for p linear in e).
-    let dv = 1.0 / rho_new - 1.0 / rho_old;
-    let (pa, pb) = m.eos.linear_in_e(rho_new).ok_or(ZoneFailure::EosRange)?;
+    // Energy and pressure (exact for p linear in e); specific volume is area / mass.
+    let dv = (an - z.area) * inv_mass;
+    let (pa, pb, dpa, dpb) = m
+        .eos
+        .linear_in_e_with_slopes(rho_new)
+        .ok_or(ZoneFailure::EosRange)?;
     let e0 = z.e + de_dev + de_hg;
     let mut e = (e0 - (0.5 * (z.p + pa) + q) * dv) / (1.0 + 0.5 * pb * dv);
     let mut p = pa + pb * e;
@@ -247,9 +274,11 @@ pub fn update_zone(
     z.sxy = sxy;
 
     // Sound speed and stable step at the new state.
-    let d13 = (xn[2] - xn[0]).hypot(yn[2] - yn[0]);
-    let d24 = (xn[3] - xn[1]).hypot(yn[3] - yn[1]);
-    sound_and_dt(z, m, ph, an / d13.max(d24), an.sqrt(), d);
+    let d13 = (xn[2] - xn[0]).powi(2) + (yn[2] - yn[0]).powi(2);
+    let d24 = (xn[3] - xn[1]).powi(2) + (yn[3] - yn[1]).powi(2);
+    let cb2 = (dpa + dpb * e + p * pb * (an * inv_mass) * (an * inv_mass))
+        .max(0.1 * m.eos.c0_mps * m.eos.c0_mps);
+    set_sound_and_dt(z, cb2, m, ph, an / d13.max(d24).sqrt(), ln_, d);
 
     // Corner forces for the next node update: stress part.
     let pq = p + q;
@@ -264,7 +293,6 @@ pub fn update_zone(
         const GAMMA: [f64; 4] = [1.0, -1.0, 1.0, -1.0];
         let gx = xn[0] - xn[1] + xn[2] - xn[3];
         let gy = yn[0] - yn[1] + yn[2] - yn[3];
-        let ia = 1.0 / an;
         let mut gam = [0.0; 4];
         let (mut qx, mut qy) = (0.0, 0.0);
         for a in 0..4 {
@@ -272,7 +300,7 @@ pub fn update_zone(
             qx += gam[a] * vx[a];
             qy += gam[a] * vy[a];
         }
-        let coef = 0.25 * ph.hourglass * rho_new * z.c * an.sqrt();
+        let coef = 0.25 * ph.hourglass * rho_new * z.c * ln_;
         for a in 0..4 {
             z.fx[a] -= coef * qx * gam[a];
             z.fy[a] -= coef * qy * gam[a];
@@ -349,5 +377,103 @@ pub fn node_row(l: &Layout, zones: &[Zone], r: usize, row: &mut [Node], s: Steps
         let (fx, fy) = gather(l, zones, r, i);
         let fix_x = !l.periodic && (i == 0 || i == l.nx);
         advance_node(n, fx, fy, fix_x, s);
+    }
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+
+    fn pmma() -> ZoneMaterial {
+        ZoneMaterial {
+            eos: MieGruneisen {
+                rho0_kgpm3: 1186.0,
+                c0_mps: 2600.0,
+                s: 1.5,
+                gamma0: 0.97,
+                b: 0.0,
+            },
+            g: 2.2e9,
+            strength: StrengthModel::ElasticPerfectlyPlastic { yield_pa: 357e6 },
+            p_min: -2e8,
+        }
+    }
+
+    const PH: Physics = Physics {
+        cq: 1.5,
+        cl: 0.1,
+        hourglass: 0.1,
+        cfl: 0.6,
+    };
+
+    fn zone_at_rest(h: f64, m: &ZoneMaterial) -> Zone {
+        let mut z = Zone {
+            rho: m.eos.rho0_kgpm3,
+            area: h * h,
+            mass: m.eos.rho0_kgpm3 * h * h,
+            ..Default::default()
+        };
+        init_zone(&mut z, m, &PH, h);
+        z
+    }
+
+    #[test]
+    fn uniaxial_compression_matches_hand_calculation() {
+        // Top edge moves down by 0.1 % of h in one step: an elastic uniaxial strain
+        // ε = 1e-3, so σ_yy = −(K + 4G/3) ε to first order, and the corner forces balance.
+        let m = pmma();
+        let h = 1e-4;
+        let z = zone_at_rest(h, &m);
+        let dt = 1e-9;
+        let v = 1e-3 * h / dt;
+        let xs = [0.0, h, h, 0.0];
+        let ys = [1e-3 * h, 1e-3 * h, h, h];
+        let vy = [v, v, 0.0, 0.0];
+        let mut zz = z;
+        zz.c = 0.0; // no linear q from the initial sound speed, to isolate the stress
+        let ph = Physics {
+            cq: 0.0,
+            cl: 0.0,
+            ..PH
+        };
+        update_zone(&mut zz, xs, ys, [0.0; 4], vy, dt, &m, &ph).unwrap();
+        let k = m.eos.rho0_kgpm3 * 2600.0f64.powi(2);
+        let expect = -(k + 4.0 / 3.0 * m.g) * 1e-3;
+        let syy = zz.syy - zz.p;
+        assert!(
+            (syy - expect).abs() / expect.abs() < 5e-3,
+            "{syy} vs {expect}"
+        );
+        let (fx, fy): (f64, f64) = (zz.fx.iter().sum(), zz.fy.iter().sum());
+        assert!(fx.abs() < 1e-9 * zz.fy[0].abs() && fy.abs() < 1e-9 * zz.fy[0].abs());
+        // Energy: the work −σ_yy dε per unit volume, to second order.
+        let work = 0.5 * (-syy) * 1e-3 / m.eos.rho0_kgpm3;
+        assert!((zz.e - work).abs() / work < 1e-2, "{} vs {work}", zz.e);
+    }
+
+    #[test]
+    fn tangled_zone_is_reported() {
+        let m = pmma();
+        let h = 1e-4;
+        let mut z = zone_at_rest(h, &m);
+        // Corners 1 and 2 swapped: a bow-tie.
+        let xs = [0.0, h, h, 0.0];
+        let ys = [0.0, h, 0.0, h];
+        let r = update_zone(&mut z, xs, ys, [0.0; 4], [0.0; 4], 1e-9, &m, &PH);
+        assert_eq!(r, Err(ZoneFailure::Inverted));
+        // A NaN position.
+        let mut z = zone_at_rest(h, &m);
+        let r = update_zone(
+            &mut z,
+            [0.0, h, f64::NAN, 0.0],
+            [0.0, 0.0, h, h],
+            [0.0; 4],
+            [0.0; 4],
+            1e-9,
+            &m,
+            &PH,
+        );
+        assert!(r.is_err());
     }
 }

@@ -235,10 +235,10 @@ impl Experiment {
                     let mi = crate::solver::material::resolve(&inc.material, &sc.materials)
                         .map_err(|e| e.in_file(path))?;
                     let f = res.summary.achieved_volume_fraction;
-                    rho0 = Some((1.0 - f) * m.eos.rho0_kgm3 + f * mi.eos.rho0_kgm3);
+                    rho0 = Some((1.0 - f) * m.eos.rho0_kgpm3 + f * mi.eos.rho0_kgpm3);
                 }
                 None => {
-                    rho0 = Some(m.eos.rho0_kgm3);
+                    rho0 = Some(m.eos.rho0_kgpm3);
                     c0_s = Some((m.eos.c0_mps, m.eos.s));
                 }
             }
@@ -255,7 +255,7 @@ impl Experiment {
                 if let Some(name) = t.get("material").and_then(|v| v.as_str()) {
                     let m = crate::solver::material::resolve(name, &Default::default())
                         .map_err(|e| e.in_file(path))?;
-                    rho0 = Some(m.eos.rho0_kgm3);
+                    rho0 = Some(m.eos.rho0_kgpm3);
                     c0_s = Some((m.eos.c0_mps, m.eos.s));
                 }
             }

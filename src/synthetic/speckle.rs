@@ -36,8 +36,9 @@ use rand_xoshiro::Xoshiro256PlusPlus;
 use crate::io::Frame;
 use crate::{Error, Result};
 
-/// Beyond this many radii a speckle's contribution (`exp(−36)`) is dropped.
-const CUTOFF_RADII: f64 = 6.0;
+/// Beyond this many radii a speckle's contribution (`exp(−16)` ≈ 1e-7 of its amplitude,
+/// far below a grey level) is dropped.
+const CUTOFF_RADII: f64 = 4.0;
 
 /// How to draw a speckle pattern.
 #[derive(Debug, Clone, PartialEq)]

@@ -1,9 +1,10 @@
-//! Rendering speed of the synthetic experiment at study scale: one 400×250 frame with 4×4
-//! Gauss–Legendre supersampling of an erf plane wave with random arrival and transverse
-//! fields. The issue's goal, 2 cameras × 128 frames in ≤ 30 s on two cores, is 256 of these
-//! frames: multiply the time per frame by 256.
-use criterion::{criterion_group, criterion_main, Criterion};
-use shockdic::synthetic::experiment::Experiment;
+//! Rendering speed of the synthetic experiment at study scale: 400×250 frames with 4×4
+//! Gauss–Legendre supersampling of an erf plane wave (arrival at 6 µs, frames from 0 to
+//! 12.7 µs) with random arrival and transverse fields. First the issue's whole workload —
+//! `shockdic synth` of 2 cameras × 128 frames, timed once — then criterion's timing of one
+//! frame during the rise and of the camera-ray set-up.
+use criterion::{criterion_group, Criterion};
+use shockdic::synthetic::experiment::{synth_file, Experiment, SynthOptions};
 use shockdic::synthetic::render::CameraRays;
 
 const SCENE: &str = r#"
@@ -41,5 +42,28 @@ fn bench(c: &mut Criterion) {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+fn whole_run() {
+    let dir = std::env::temp_dir().join(format!("shockdic-bench-synth-run-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).expect("temp dir");
+    let path = dir.join("scene.toml");
+    std::fs::write(&path, SCENE).expect("scene");
+    let t0 = std::time::Instant::now();
+    let s = synth_file(&path, &dir.join("out"), &SynthOptions::default()).expect("synth");
+    println!(
+        "synth: {} cameras × {} frames of 400×250 px, 4×4 supersampling: {:.1} s wall ({:.1} s rendering) on {} threads",
+        s.cameras,
+        s.frames,
+        t0.elapsed().as_secs_f64(),
+        s.render_time_s,
+        rayon::current_num_threads()
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
 criterion_group!(benches, bench);
-criterion_main!(benches);
+
+fn main() {
+    whole_run();
+    benches();
+    Criterion::default().configure_from_args().final_summary();
+}

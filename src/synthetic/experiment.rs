@@ -334,23 +334,58 @@ impl Experiment {
 
     /// Render frame `k` of camera `c` (precomputed rays `rays` of that camera).
     pub fn render_frame(&self, rays: &CameraRays, c: usize, k: usize) -> Result<Frame> {
+        let irr = self.irradiance(rays, k)?;
+        self.expose_frame(&irr, rays, c, k)
+    }
+
+    /// The instants averaged for frame `k` (one, or `blur_samples` over the exposure).
+    fn instants(&self, k: usize) -> Vec<f64> {
         let cams = &self.scene.cameras;
-        let t_ref = self.times[0];
         let t = self.times[k];
         let n = if k == 0 { 1 } else { cams.blur_samples };
-        let instants: Vec<f64> = if n == 1 {
+        if n == 1 {
             vec![t]
         } else {
             (0..n)
                 .map(|i| t + cams.exposure_s * ((i as f64 + 0.5) / n as f64 - 0.5))
                 .collect()
-        };
-        let irr = rays.render(&self.surface, &self.motion, &instants, t_ref)?;
-        let seed = cams
+        }
+    }
+
+    /// Whether frame `k` sees the surface exactly as the reference does (the motion has not
+    /// started anywhere by the end of its exposure): its irradiance is frame 0's.
+    pub fn frame_at_rest(&self, k: usize) -> bool {
+        let t_ref = self.times[0];
+        self.instants(k)
+            .iter()
+            .all(|&t| self.motion.at_rest(t, t_ref))
+    }
+
+    /// Pixel-integrated irradiance of frame `k` (before the sensor).
+    pub fn irradiance(&self, rays: &CameraRays, k: usize) -> Result<Vec<f64>> {
+        rays.render(
+            &self.surface,
+            &self.motion,
+            &self.instants(k),
+            self.times[0],
+        )
+    }
+
+    /// The sensor's frame `k` of camera `c` from its irradiance (noise seeded per frame).
+    pub fn expose_frame(
+        &self,
+        irr: &[f64],
+        rays: &CameraRays,
+        c: usize,
+        k: usize,
+    ) -> Result<Frame> {
+        let seed = self
+            .scene
+            .cameras
             .seed
             .wrapping_mul(1_000_003)
             .wrapping_add((c * 100_000 + k) as u64);
-        expose(&irr, rays.width, rays.height, &self.sensor(), seed)
+        expose(irr, rays.width, rays.height, &self.sensor(), seed)
     }
 
     /// The true calibration (cameras as the images show them; mirrored cameras left-handed).
@@ -476,8 +511,14 @@ pub fn synth_file(scene_path: &Path, out: &Path, opts: &SynthOptions) -> Result<
         let dir = out.join("frames").join(format!("cam{c}"));
         mkdir(&dir)?;
         let rays = CameraRays::new(rc, cams.supersample)?;
+        // Frames before the motion starts anywhere see exactly the reference irradiance.
+        let reference = exp.irradiance(&rays, 0)?;
         for k in 0..nframes {
-            let f = exp.render_frame(&rays, c, k)?;
+            let f = if exp.frame_at_rest(k) {
+                exp.expose_frame(&reference, &rays, c, k)?
+            } else {
+                exp.expose_frame(&exp.irradiance(&rays, k)?, &rays, c, k)?
+            };
             write_frame_tiff(dir.join(format!("frame_{k:04}.tif")), &f)?;
             pb.inc(1);
         }

@@ -93,7 +93,8 @@ pub struct SmoothField {
     nx: usize,
     ny: usize,
     channels: usize,
-    coef: Vec<f64>,
+    /// Coefficients per lattice node, three channels (unused ones zero).
+    coef: Vec<[f64; 3]>,
     scale: f64,
 }
 
@@ -145,13 +146,13 @@ impl SmoothField {
                 ),
             ));
         }
-        let channels = channels.max(1);
-        let mut coef = vec![0.0; nx * ny * channels];
+        let channels = channels.clamp(1, 3);
+        let mut coef = vec![[0.0; 3]; nx * ny];
         for c in 0..channels {
             let mut rng =
                 rand_xoshiro::Xoshiro256PlusPlus::seed_from_u64(seed.wrapping_add(c as u64));
-            for k in 0..nx * ny {
-                coef[k * channels + c] = StandardNormal.sample(&mut rng);
+            for node in coef.iter_mut() {
+                node[c] = StandardNormal.sample(&mut rng);
             }
         }
         // Mean over a cell of Σ_i B3(u − i)² is ∫B3² = 151/315 per dimension.
@@ -166,6 +167,16 @@ impl SmoothField {
             coef,
             scale: 1.0 / var.sqrt(),
         })
+    }
+
+    /// An upper bound of `|value|` of channel `c` anywhere: the largest |coefficient| times
+    /// the scale (B-spline weights are non-negative and sum to one).
+    pub fn channel_bound(&self, c: usize) -> f64 {
+        self.coef
+            .iter()
+            .map(|n| n[c.min(2)].abs())
+            .fold(0.0, f64::max)
+            * self.scale
     }
 
     /// The first field's value at `(x, y)` (points outside the lattice are clamped to its edge).
@@ -184,19 +195,21 @@ impl SmoothField {
         let (ix, iy) = (gx as usize, gy as usize);
         let wx = bspline_weights(gx - ix as f64);
         let wy = bspline_weights(gy - iy as f64);
-        let nc = self.channels.min(3);
         let mut acc = [0.0; 3];
         for (j, wyj) in wy.iter().enumerate() {
-            let row = ((iy + j - 1) * self.nx + ix - 1) * self.channels;
-            for (i, wxi) in wx.iter().enumerate() {
+            let row = (iy + j - 1) * self.nx + ix - 1;
+            let nodes: &[[f64; 3]; 4] = match self.coef[row..row + 4].try_into() {
+                Ok(n) => n,
+                Err(_) => continue,
+            };
+            for (wxi, node) in wx.iter().zip(nodes) {
                 let w = wyj * wxi;
-                let k = row + i * self.channels;
-                for (a, cv) in acc.iter_mut().zip(&self.coef[k..k + nc]) {
-                    *a += w * cv;
-                }
+                acc[0] += w * node[0];
+                acc[1] += w * node[1];
+                acc[2] += w * node[2];
             }
         }
-        for (o, a) in out.iter_mut().zip(acc).take(nc) {
+        for (o, a) in out.iter_mut().zip(acc).take(self.channels) {
             *o = a * self.scale;
         }
     }
@@ -476,6 +489,48 @@ impl Motion {
     }
 }
 
+impl Motion {
+    /// True when the displacement relative to `t_ref` is exactly zero at every material
+    /// point at time `t` (the motion has not started by `t` nor by `t_ref`). Conservative:
+    /// false whenever that cannot be shown.
+    pub fn at_rest(&self, t: f64, t_ref: f64) -> bool {
+        let latest = t.max(t_ref);
+        match self {
+            Motion::Rigid { start, .. } | Motion::Sinusoid { start, .. } => latest <= *start,
+            Motion::PlaneWave {
+                arrival,
+                sigma,
+                spread,
+                fields,
+                ..
+            } => {
+                // The arrival field is bounded by its largest coefficient (non-negative
+                // B-spline weights summing to one).
+                let fmax = fields.as_ref().map_or(0.0, |f| f.channel_bound(0));
+                let earliest_tm = arrival - spread * fmax + Z90 * sigma;
+                (latest - earliest_tm) / sigma < -8.5
+            }
+            Motion::Solver(h) => {
+                let moving = |i: usize| {
+                    h.ux_m[i]
+                        .iter()
+                        .chain(&h.uz_m[i])
+                        .chain(&h.vx_mps[i])
+                        .chain(&h.vz_mps[i])
+                        .any(|v| *v != 0.0)
+                };
+                // Linear interpolation in time: at rest up to the output time before the first
+                // moving one.
+                match (0..h.times_s.len()).find(|&i| moving(i)) {
+                    None => true,
+                    Some(0) => false,
+                    Some(i) => latest <= h.times_s[i - 1],
+                }
+            }
+        }
+    }
+}
+
 impl SurfaceHistory {
     /// Check sizes and ordering.
     pub fn validate(&self) -> Result<()> {
@@ -601,6 +656,26 @@ mod tests {
         for c in 0..3 {
             assert!((u[c] - (ua[c] - ub[c])).abs() < 1e-15 && (v[c] - va[c]).abs() < 1e-12);
         }
+    }
+
+    #[test]
+    fn at_rest_is_exact_before_the_wave_and_false_during_it() {
+        let m = plane(50e-9, 10.0);
+        let t_ref = -3e-6;
+        let mut t = t_ref;
+        while m.at_rest(t, t_ref) {
+            for i in 0..50 {
+                for j in 0..50 {
+                    let (x, y) = (-0.01 + 4e-4 * i as f64, -0.01 + 4e-4 * j as f64);
+                    let (u, _) = m.relative(x, y, t, t_ref);
+                    assert!(u.iter().all(|c| *c == 0.0), "moves at t = {t}");
+                }
+            }
+            t += 50e-9;
+        }
+        // The wave's 10 % point is at 2 µs; rest ends a few erf widths (234 ns) before.
+        assert!(t > -1e-6 && t < 2e-6, "{t}");
+        assert!(!m.at_rest(2e-6, t_ref));
     }
 
     #[test]

@@ -5,6 +5,11 @@
 //! cargo run --release --example calib_synthetic -- study 20 [dump.json]
 //! cargo run --release --example calib_synthetic -- moderate 12 [dump.json]
 //! ```
+//! Environment: `WRITE_DIR=dir` also writes the views as TIFFs (dir/cam0, dir/cam1);
+//! `MIN_TILT`, `MAX_TILT` (degrees), `NOISE` (fraction of full scale), `CLEAN` (no
+//! vignetting, 16-bit); `--mirrored` views the target from behind.
+//! ```text
+//! ```
 use std::time::Instant;
 
 use shockdic::calibration::{self, detect_views, CalibrationConfig, Target};
@@ -22,6 +27,9 @@ fn main() -> anyhow::Result<()> {
         other => anyhow::bail!("unknown rig {other} (study | moderate)"),
     };
     rig.sampling.from_behind = behind;
+    if let Ok(t) = std::env::var("MAX_TILT") {
+        rig.sampling.max_tilt_deg = t.parse()?;
+    }
     if let Ok(t) = std::env::var("MIN_TILT") {
         rig.sampling.min_tilt_deg = t.parse()?;
     }
@@ -38,6 +46,19 @@ fn main() -> anyhow::Result<()> {
         rcfg.bit_depth = 16;
     }
     let views = dots::render_views(&rig.cameras, &poses, &target, &rcfg)?;
+    if let Ok(dir) = std::env::var("WRITE_DIR") {
+        // Write the views as 8-bit TIFFs for `shockdic calibrate DIR`.
+        for v in &views {
+            for (c, f) in v.frames.iter().enumerate() {
+                let d = std::path::Path::new(&dir).join(format!("cam{c}"));
+                std::fs::create_dir_all(&d)?;
+                let data: Vec<u8> = f.data.iter().map(|&x| x as u8).collect();
+                image::GrayImage::from_raw(f.width as u32, f.height as u32, data)
+                    .ok_or_else(|| anyhow::anyhow!("bad frame"))?
+                    .save(d.join(&v.name))?;
+            }
+        }
+    }
     eprintln!(
         "rendered {} views in {:.1} s",
         views.len(),

@@ -56,6 +56,9 @@ pub struct CalibrationConfig {
     pub singular_eigenvalue: f64,
     /// Warn when σ(f)/f exceeds this.
     pub max_focal_rel_std: f64,
+    /// Warn when a free distortion term's one-sigma effect at the image corner exceeds
+    /// this, pixels.
+    pub max_distortion_std_px: f64,
 }
 
 impl Default for CalibrationConfig {
@@ -71,6 +74,7 @@ impl Default for CalibrationConfig {
             recommended_views: 6,
             singular_eigenvalue: 1e-7,
             max_focal_rel_std: 2e-3,
+            max_distortion_std_px: 0.05,
         }
     }
 }
@@ -390,6 +394,28 @@ fn build_file(
                 "weak geometry: cam{c} focal length uncertain (σ/f = {:.2e} > {:.1e})",
                 rel, cfg.max_focal_rel_std
             ));
+        }
+    }
+    // A free distortion term whose one-sigma effect at the image corner is large is not
+    // determined by the views (typically k2/k3 of a narrow-field camera).
+    const TERMS: [&str; 5] = ["k1", "k2", "p1", "p2", "k3"];
+    for (c, (cam, sd)) in st.cameras.iter().zip(&cams_std).enumerate() {
+        let (w, h) = (cam.width as f64 - 1.0, cam.height as f64 - 1.0);
+        let corner_px = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)]
+            .iter()
+            .map(|&(x, y)| ((x - cam.cx) / cam.fx).hypot((y - cam.cy) / cam.fy))
+            .fold(0.0, f64::max);
+        let r = corner_px;
+        let effect = [r.powi(3), r.powi(5), 3.0 * r * r, 3.0 * r * r, r.powi(7)];
+        for k in 0..5 {
+            let sigma_px = sd.dist[k] * effect[k] * cam.fx;
+            if cfg.bundle.free_distortion[k] && sigma_px > cfg.max_distortion_std_px {
+                warnings.push(format!(
+                    "weak geometry: cam{c} {} is poorly determined ({:.3e} ± {:.1e}, ±{:.3} px at the \
+                     image corner); consider fixing it (--free-dist without {})",
+                    TERMS[k], cam.dist[k], sd.dist[k], sigma_px, TERMS[k]
+                ));
+            }
         }
     }
     let _ = target;

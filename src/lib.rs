@@ -36,6 +36,9 @@
 pub mod calibration;
 pub mod error;
 pub mod io;
+pub mod kinematics;
+pub mod metrics;
+pub mod solver;
 pub mod synthetic;
 
 pub use error::{Error, Result};

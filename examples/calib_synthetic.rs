@@ -6,7 +6,7 @@
 //! cargo run --release --example calib_synthetic -- moderate 12 [dump.json]
 //! ```
 //! Environment: `WRITE_DIR=dir` also writes the views as TIFFs (dir/cam0, dir/cam1);
-//! `MIN_TILT`, `MAX_TILT` (degrees), `NOISE` (fraction of full scale), `CLEAN` (no
+//! `SEED` (pose seed, default 7), `MIN_TILT`, `MAX_TILT` (degrees), `NOISE` (fraction of full scale), `CLEAN` (no
 //! vignetting, 16-bit); `--mirrored` views the target from behind.
 //! ```text
 //! ```
@@ -21,9 +21,10 @@ fn main() -> anyhow::Result<()> {
     let n: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(20);
     let dump = args.get(3);
     let behind = args.iter().any(|a| a == "--mirrored");
+    let seed: u64 = std::env::var("SEED").ok().map(|s| s.parse()).transpose()?.unwrap_or(7);
     let mut rig = match which {
-        "study" => dots::study_like_rig(7),
-        "moderate" => dots::moderate_rig(7),
+        "study" => dots::study_like_rig(seed),
+        "moderate" => dots::moderate_rig(seed),
         other => anyhow::bail!("unknown rig {other} (study | moderate)"),
     };
     rig.sampling.from_behind = behind;
@@ -52,10 +53,7 @@ fn main() -> anyhow::Result<()> {
             for (c, f) in v.frames.iter().enumerate() {
                 let d = std::path::Path::new(&dir).join(format!("cam{c}"));
                 std::fs::create_dir_all(&d)?;
-                let data: Vec<u8> = f.data.iter().map(|&x| x as u8).collect();
-                image::GrayImage::from_raw(f.width as u32, f.height as u32, data)
-                    .ok_or_else(|| anyhow::anyhow!("bad frame"))?
-                    .save(d.join(&v.name))?;
+                shockdic::io::write_frame_tiff(d.join(&v.name), f)?;
             }
         }
     }

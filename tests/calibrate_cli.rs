@@ -14,11 +14,7 @@ fn target_path() -> std::path::PathBuf {
 }
 
 fn save(frame: &Frame, path: &Path) {
-    let data: Vec<u8> = frame.data.iter().map(|&v| v as u8).collect();
-    image::GrayImage::from_raw(frame.width as u32, frame.height as u32, data)
-        .unwrap()
-        .save(path)
-        .unwrap();
+    shockdic::io::write_frame_tiff(path, frame).unwrap();
 }
 
 /// Render `n` study-like stereo views into `dir/cam0`, `dir/cam1`; returns the rig.

@@ -23,7 +23,7 @@ use std::path::{Path, PathBuf};
 use nalgebra::{Vector2, Vector3};
 
 use crate::error::{Error, Result};
-use crate::io::Frame;
+use crate::io::{Frame, FrameStack};
 
 pub use bundle::{BundleConfig, BundleState};
 pub use camera::{CalibrationFile, Camera, Pose, StereoExtrinsics};
@@ -435,99 +435,35 @@ fn build_file(
     }
 }
 
-/// Sorted `*.tif`/`*.tiff` files of a folder.
-fn list_tiffs(dir: &Path) -> Result<Vec<PathBuf>> {
-    let rd = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
-    let mut out = Vec::new();
-    for e in rd {
-        let p = e.map_err(|e| Error::io(dir, e))?.path();
-        let ext = p
-            .extension()
-            .and_then(|s| s.to_str())
-            .map(|s| s.to_ascii_lowercase());
-        if matches!(ext.as_deref(), Some("tif") | Some("tiff")) {
-            out.push(p);
-        }
-    }
-    out.sort();
-    Ok(out)
-}
-
-/// Read one grayscale TIFF (first page) as a frame.
-fn read_tiff(path: &Path) -> Result<Frame> {
-    let img =
-        image::open(path).map_err(|e| Error::format(path, format!("cannot read image: {e}")))?;
-    let (bit_depth, data): (u8, Vec<f32>) = match img {
-        image::DynamicImage::ImageLuma8(b) => {
-            (8, b.into_raw().into_iter().map(f32::from).collect())
-        }
-        image::DynamicImage::ImageLuma16(b) => {
-            (16, b.into_raw().into_iter().map(f32::from).collect())
-        }
-        other => {
-            let g = other.to_luma16();
-            (16, g.into_raw().into_iter().map(f32::from).collect())
-        }
-    };
-    let (w, h) = match image::image_dimensions(path) {
-        Ok(d) => (d.0 as usize, d.1 as usize),
-        Err(e) => return Err(Error::format(path, format!("cannot read image size: {e}"))),
-    };
-    Ok(Frame {
-        width: w,
-        height: h,
-        bit_depth,
-        data,
-    })
-}
-
-/// Read `DIR/cam0/*.tif` (and `DIR/cam1/*.tif` for two cameras), paired by sorted file name.
+/// Read `DIR/cam0/*.tif` (and `DIR/cam1/*.tif` for two cameras), paired by sorted (natural
+/// order) file name, through [`crate::io::FrameStack`], which checks that every image of a
+/// camera is readable, grayscale and of the same size, naming the offending file.
 pub fn read_views(dir: &Path, cameras: usize) -> Result<Vec<ViewImages>> {
-    let lists: Vec<Vec<PathBuf>> = (0..cameras)
-        .map(|c| list_tiffs(&dir.join(format!("cam{c}"))))
+    let stacks: Vec<FrameStack> = (0..cameras)
+        .map(|c| FrameStack::open_folder(dir.join(format!("cam{c}"))))
         .collect::<Result<_>>()?;
-    if lists[0].is_empty() {
-        return Err(Error::format(dir.join("cam0"), "no .tif files"));
-    }
-    for (c, l) in lists.iter().enumerate().skip(1) {
-        if l.len() != lists[0].len() {
+    for (c, st) in stacks.iter().enumerate().skip(1) {
+        if st.len() != stacks[0].len() {
             return Err(Error::format(
                 dir.join(format!("cam{c}")),
                 format!(
                     "{} .tif files but cam0 has {}; views are paired by sorted file name",
-                    l.len(),
-                    lists[0].len()
+                    st.len(),
+                    stacks[0].len()
                 ),
             ));
         }
     }
-    let mut views = Vec::with_capacity(lists[0].len());
-    for i in 0..lists[0].len() {
-        let mut frames = Vec::with_capacity(cameras);
-        for l in &lists {
-            frames.push(read_tiff(&l[i])?);
-        }
-        let name = lists[0][i]
-            .file_name()
+    let mut views = Vec::with_capacity(stacks[0].len());
+    for i in 0..stacks[0].len() {
+        let frames = stacks.iter().map(|s| s.frame(i)).collect::<Result<Vec<_>>>()?;
+        let name = stacks[0]
+            .paths()
+            .get(i)
+            .and_then(|p| p.file_name())
             .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
+            .unwrap_or_else(|| stacks[0].label(i));
         views.push(ViewImages { name, frames });
-    }
-    // Sizes within a camera must agree (checked here to name the file).
-    for (c, list) in lists.iter().enumerate() {
-        let (w, h) = (views[0].frames[c].width, views[0].frames[c].height);
-        for (i, v) in views.iter().enumerate() {
-            let f = &v.frames[c];
-            if (f.width, f.height) != (w, h) {
-                return Err(Error::FrameSizeMismatch {
-                    path: list[i].clone(),
-                    expected_w: w,
-                    expected_h: h,
-                    got_w: f.width,
-                    got_h: f.height,
-                });
-            }
-        }
     }
     Ok(views)
 }

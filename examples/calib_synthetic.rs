@@ -21,7 +21,11 @@ fn main() -> anyhow::Result<()> {
     let n: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(20);
     let dump = args.get(3);
     let behind = args.iter().any(|a| a == "--mirrored");
-    let seed: u64 = std::env::var("SEED").ok().map(|s| s.parse()).transpose()?.unwrap_or(7);
+    let seed: u64 = std::env::var("SEED")
+        .ok()
+        .map(|s| s.parse())
+        .transpose()?
+        .unwrap_or(7);
     let mut rig = match which {
         "study" => dots::study_like_rig(seed),
         "moderate" => dots::moderate_rig(seed),

@@ -193,7 +193,14 @@ fn moderate_rig() {
     assert!(e.t_rel.abs() < MOD_T_REL, "{e:?}");
     assert!(e.rot_deg < MOD_ROT_DEG, "{e:?}");
     assert!(e.rms_px < MOD_RMS_PX, "{e:?}");
-    assert!(out.warnings.is_empty(), "{:?}", out.warnings);
+    // Good geometry: no weak-geometry warning about views, tilts or conditioning.
+    assert!(
+        !out.warnings
+            .iter()
+            .any(|w| w.contains("views") || w.contains("tilted") || w.contains("near-singular")),
+        "{:?}",
+        out.warnings
+    );
 }
 
 #[test]

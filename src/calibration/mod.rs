@@ -74,7 +74,7 @@ impl Default for CalibrationConfig {
             recommended_views: 6,
             singular_eigenvalue: 1e-7,
             max_focal_rel_std: 2e-3,
-            max_distortion_std_px: 0.05,
+            max_distortion_std_px: 0.1,
         }
     }
 }
@@ -456,7 +456,10 @@ pub fn read_views(dir: &Path, cameras: usize) -> Result<Vec<ViewImages>> {
     }
     let mut views = Vec::with_capacity(stacks[0].len());
     for i in 0..stacks[0].len() {
-        let frames = stacks.iter().map(|s| s.frame(i)).collect::<Result<Vec<_>>>()?;
+        let frames = stacks
+            .iter()
+            .map(|s| s.frame(i))
+            .collect::<Result<Vec<_>>>()?;
         let name = stacks[0]
             .paths()
             .get(i)

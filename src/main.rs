@@ -131,6 +131,7 @@ fn calibrate(a: CalibrateArgs, quiet: bool) -> anyhow::Result<()> {
     cfg.bundle.free_distortion = free;
     cfg.bundle.free_skew = a.free_skew;
     cfg.bundle.focal_guess_px = a.focal_guess_px;
+    cfg.show_progress = !quiet;
     let t0 = std::time::Instant::now();
     let out = calibrate_dir(&a.dir, &target, &cfg)
         .with_context(|| format!("calibrating {}", a.dir.display()))?;

@@ -709,4 +709,76 @@ mod tests {
             assert!(err < 1e-5, "param {} rel err {err}", param_name(i, 2, 1));
         }
     }
+
+    #[test]
+    fn adjust_recovers_exact_parameters_from_perfect_observations() {
+        // Exact projections of a 7×7 grid in 6 views of a stereo rig; start 2 % off in f,
+        // 5 px off in the principal point, with zero distortion and perturbed poses.
+        let pts: Vec<Vector3<f64>> = (0..49)
+            .map(|i| Vector3::new((i % 7) as f64 * 0.003, (i / 7) as f64 * 0.003, 0.0))
+            .collect();
+        let mut c0 = Camera::pinhole(2400.0, 2395.0, 1024, 768);
+        c0.cx += 7.0;
+        c0.dist = [-0.2, 0.08, 0.0005, -0.0003, 0.0];
+        let mut c1 = c0;
+        c1.fx = 2410.0;
+        c1.cy -= 4.0;
+        let stereo = Pose::from_rvec(
+            Vector3::new(0.01, -0.27, 0.005),
+            Vector3::new(0.02, 0.001, 0.003),
+        );
+        let poses: Vec<Pose> = (0..6)
+            .map(|k| {
+                let a = k as f64;
+                Pose::from_rvec(
+                    Vector3::new(0.4 * (a * 1.3).sin(), 0.4 * (a * 0.7).cos(), 0.1 * a),
+                    Vector3::new(-0.009, -0.009, 0.08 + 0.004 * a),
+                )
+            })
+            .collect();
+        let truth = BundleState {
+            cameras: vec![c0, c1],
+            poses: poses.clone(),
+            stereo: Some(stereo),
+        };
+        let obs: Observations = poses
+            .iter()
+            .map(|p| {
+                [*p, stereo.compose(p)]
+                    .iter()
+                    .zip([c0, c1])
+                    .map(|(q, c)| {
+                        pts.iter()
+                            .map(|x| c.project(&q.apply(x)).unwrap())
+                            .collect()
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut init = truth.clone();
+        for c in init.cameras.iter_mut() {
+            c.fx *= 1.02;
+            c.fy *= 1.02;
+            c.cx += 5.0;
+            c.dist = [0.0; 5];
+        }
+        for p in init.poses.iter_mut() {
+            *p = Pose::from_rvec(
+                p.rvec() + Vector3::new(0.01, -0.01, 0.005),
+                p.translation * 1.01,
+            );
+        }
+        let rep = adjust(&pts, &obs, &init, &BundleConfig::default()).unwrap();
+        assert!(rep.rms_px < 1e-6, "rms {}", rep.rms_px);
+        for (e, t) in rep.state.cameras.iter().zip(&truth.cameras) {
+            assert!(
+                (e.fx / t.fx - 1.0).abs() < 1e-7 && (e.cx - t.cx).abs() < 1e-4,
+                "{e:?} vs {t:?}"
+            );
+            assert!((e.dist[0] - t.dist[0]).abs() < 1e-6);
+        }
+        let s = rep.state.stereo.unwrap();
+        assert!((s.rvec() - stereo.rvec()).norm() < 1e-8);
+        assert!((s.translation - stereo.translation).norm() < 1e-9);
+    }
 }

@@ -20,6 +20,7 @@ pub mod target;
 
 use std::path::{Path, PathBuf};
 
+use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::{Vector2, Vector3};
 
 use crate::error::{Error, Result};
@@ -59,6 +60,8 @@ pub struct CalibrationConfig {
     /// Warn when a free distortion term's one-sigma effect at the image corner exceeds
     /// this, pixels.
     pub max_distortion_std_px: f64,
+    /// Show an indicatif progress bar (detection per view, then the adjustment stages).
+    pub show_progress: bool,
 }
 
 impl Default for CalibrationConfig {
@@ -75,6 +78,7 @@ impl Default for CalibrationConfig {
             singular_eigenvalue: 1e-7,
             max_focal_rel_std: 2e-3,
             max_distortion_std_px: 0.1,
+            show_progress: false,
         }
     }
 }
@@ -114,9 +118,19 @@ pub struct ViewPoints {
 
 /// Detect the grid in every frame of every view.
 pub fn detect_views(views: &[ViewImages], target: &Target, cfg: &DetectConfig) -> Vec<ViewPoints> {
+    detect_views_with_progress(views, target, cfg, &ProgressBar::hidden())
+}
+
+fn detect_views_with_progress(
+    views: &[ViewImages],
+    target: &Target,
+    cfg: &DetectConfig,
+    pb: &ProgressBar,
+) -> Vec<ViewPoints> {
     use rayon::prelude::*;
     views
         .par_iter()
+        .inspect(|_| pb.inc(1))
         .map(|v| ViewPoints {
             name: v.name.clone(),
             points: v
@@ -166,7 +180,9 @@ pub fn calibrate(
         }
         sizes.push(size.ok_or_else(|| Error::invalid("calibration", "no views"))?);
     }
-    let pts = detect_views(views, target, &cfg.detect);
+    let pb = progress_bar(cfg.show_progress, views.len() as u64, "detecting dots");
+    let pts = detect_views_with_progress(views, target, &cfg.detect, &pb);
+    pb.finish_and_clear();
     calibrate_points(&pts, &sizes, target, cfg)
 }
 
@@ -227,6 +243,8 @@ pub fn calibrate_points(
         ));
     }
     let tpts = target.points();
+    let stages = nc as u64 + 1 + cfg.bias_iterations as u64;
+    let pb = progress_bar(cfg.show_progress, stages, "bundle adjustment");
     // Per camera: Zhang, then a single-camera adjustment.
     let mut mono = Vec::with_capacity(nc);
     for c in 0..nc {
@@ -246,6 +264,7 @@ pub fn calibrate_points(
         };
         let rep = bundle::adjust(&tpts, &obs, &st, &cfg.bundle)?;
         mono.push(rep.state);
+        pb.inc(1);
     }
     let mut state = if nc == 2 {
         let s = stereo::initial_stereo(&mono[0].poses, &mono[1].poses)?;
@@ -259,12 +278,27 @@ pub fn calibrate_points(
     };
     let mut report = bundle::adjust(&tpts, &raw, &state, &cfg.bundle)?;
     state = report.state.clone();
+    pb.inc(1);
     for _ in 0..cfg.bias_iterations {
         let corrected = correct_bias(&raw, &state, target)?;
         report = bundle::adjust(&tpts, &corrected, &state, &cfg.bundle)?;
         state = report.state.clone();
+        pb.inc(1);
     }
+    pb.finish_and_clear();
     Ok(build_file(&names, skipped, &report, target, cfg))
+}
+
+fn progress_bar(show: bool, len: u64, msg: &'static str) -> ProgressBar {
+    if !show {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::new(len);
+    if let Ok(style) = ProgressStyle::with_template("{msg:>18} [{bar:30}] {pos}/{len} {elapsed}") {
+        pb.set_style(style.progress_chars("=> "));
+    }
+    pb.set_message(msg);
+    pb
 }
 
 /// Subtract each dot's centroid bias (Heikkilä 2000) predicted by the current estimate.

@@ -290,6 +290,54 @@ fn detected_centres_match_projections() {
     );
 }
 
+/// Numbering on rendered images: at any in-plane rotation, mirrored or not, with bright or
+/// dark dots, detected dot i is within a fraction of a pixel of the true projection of dot i.
+const NUMBERING_TOL_PX: f64 = 0.2;
+
+#[test]
+fn numbering_on_rendered_images_survives_rotation_mirror_and_polarity() {
+    let mut t = target();
+    let base = dots::moderate_rig(31);
+    for (k, &(roll, behind, dark)) in [
+        (170.0, false, true),
+        (100.0, true, true),
+        (60.0, false, false),
+    ]
+    .iter()
+    .enumerate()
+    {
+        t.dark_dots = dark;
+        let mut s = base.sampling.clone();
+        s.max_roll_deg = 180.0;
+        s.from_behind = behind;
+        s.seed = k as u64;
+        // Draw until the roll is near the wanted one (cheap: only projections).
+        let pose = (0..)
+            .map(|i| {
+                s.seed = 1000 * k as u64 + i;
+                dots::random_poses(&t, &base.cameras[..1], 1, &s).unwrap()[0]
+            })
+            .find(|p| {
+                let x = p.rotation * Vector3::x();
+                let ang = x.y.atan2(x.x).to_degrees().abs();
+                (ang - roll).abs() < 25.0
+            })
+            .unwrap();
+        let cam = base.cameras[0].0;
+        let frame = dots::render_view(&cam, &pose, &t, &DotsRenderConfig::default(), 5).unwrap();
+        let g = detect::detect_grid(&frame, &t, &Default::default()).unwrap();
+        assert_eq!(g.mirrored, behind);
+        for (i, p) in t.points().iter().enumerate() {
+            let truth = cam.project(&pose.apply(p)).unwrap();
+            let e = (g.centres_px[i] - truth).norm();
+            assert!(
+                e < NUMBERING_TOL_PX,
+                "roll {roll} behind {behind} dark {dark}: dot {i} off by {e} px"
+            );
+        }
+    }
+}
+
 #[test]
 fn too_few_views_is_an_error() {
     let rig = dots::study_like_rig(1);

@@ -329,6 +329,13 @@ pub fn detect_grid(frame: &Frame, target: &Target, cfg: &DetectConfig) -> Result
 /// Number detected dots on the target grid (see the module docs).
 pub fn order_grid(dots: &[Dot], target: &Target, cfg: &DetectConfig) -> Result<GridDetection> {
     let n = target.len();
+    let cleaned;
+    let dots = if dots.len() > n {
+        cleaned = drop_isolated(dots);
+        &cleaned[..]
+    } else {
+        dots
+    };
     if dots.len() != n {
         return Err(Error::invalid(
             "grid",
@@ -486,6 +493,41 @@ pub fn order_grid(dots: &[Dot], target: &Target, cfg: &DetectConfig) -> Result<G
         centres_px: centres,
         mirrored: ucol.perp(&urow) < 0.0,
     })
+}
+
+/// Remove blobs that are not part of a regular arrangement: a grid dot's second-nearest
+/// neighbour is about one pitch away, clutter's is much farther (repeated until stable).
+fn drop_isolated(dots: &[Dot]) -> Vec<Dot> {
+    let mut cur = dots.to_vec();
+    loop {
+        if cur.len() < 3 {
+            return cur;
+        }
+        let d2: Vec<f64> = cur
+            .iter()
+            .map(|a| {
+                let mut d: Vec<f64> = cur
+                    .iter()
+                    .map(|b| (a.centre_px - b.centre_px).norm())
+                    .collect();
+                d.sort_by(f64::total_cmp);
+                d[2]
+            })
+            .collect();
+        let mut sorted = d2.clone();
+        sorted.sort_by(f64::total_cmp);
+        let med = sorted[sorted.len() / 2];
+        let next: Vec<Dot> = cur
+            .iter()
+            .zip(&d2)
+            .filter(|(_, &d)| d < 1.5 * med)
+            .map(|(a, _)| *a)
+            .collect();
+        if next.len() == cur.len() {
+            return cur;
+        }
+        cur = next;
+    }
 }
 
 /// Assign each point to a grid node through `h` (image → grid); `None` unless every node
@@ -694,6 +736,46 @@ mod tests {
                 assert!((down - r * Vector2::new(0.0, 20.0)).norm() < 1e-9);
             }
         }
+    }
+
+    #[test]
+    fn isolated_clutter_is_ignored() {
+        let t = target(true);
+        let mut d = dots(&t, 25.0, false);
+        for p in [(20.0, 20.0), (580.0, 40.0), (300.0, 590.0)] {
+            d.push(Dot {
+                centre_px: Vector2::new(p.0, p.1),
+                area_px: 100.0,
+            });
+        }
+        let g = order_grid(&d, &t, &DetectConfig::default()).unwrap();
+        let step = g.centres_px[1] - g.centres_px[0];
+        assert!(
+            (step - Rotation2::new(25f64.to_radians()) * Vector2::new(20.0, 0.0)).norm() < 1e-9
+        );
+    }
+
+    #[test]
+    fn rectangular_grid_without_markers() {
+        let t = Target {
+            rows: 5,
+            cols: 7,
+            ..target(false)
+        };
+        let mut d: Vec<Dot> = (0..35)
+            .map(|i| Dot {
+                centre_px: Vector2::new(
+                    100.0 + 20.0 * (i % 7) as f64,
+                    80.0 + 20.0 * (i / 7) as f64,
+                ),
+                area_px: 50.0,
+            })
+            .collect();
+        d.reverse();
+        let g = order_grid(&d, &t, &DetectConfig::default()).unwrap();
+        assert_eq!(g.centres_px[0], Vector2::new(100.0, 80.0));
+        assert_eq!(g.centres_px[6], Vector2::new(220.0, 80.0));
+        assert_eq!(g.centres_px[34], Vector2::new(220.0, 160.0));
     }
 
     #[test]

@@ -392,8 +392,11 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
     }
 }
 
-/// Adjust `init` to the observations. `free_cameras = false` keeps the intrinsics fixed
-/// (used for no stage at present, but cheap to keep general).
+/// Adjust `init` to the observations `obs[view][camera][dot]` of the target points `pts`.
+///
+/// Fails with [`Error::NotConverged`] unless the LM terminates on its ftol/xtol/gtol tests
+/// (or reports that no further improvement is possible in floating point, which happens
+/// when the residuals are at the rounding level).
 pub fn adjust(
     pts: &[Vector3<f64>],
     obs: &Observations,

@@ -344,10 +344,16 @@ pub struct ViewReport {
     /// Reprojection residual (detected − projected, pixels) of every dot, per camera,
     /// in row-major grid order: `residuals_px[camera][row * cols + col] = [du, dv]`.
     pub residuals_px: Vec<Vec<[f64; 2]>>,
-    /// Target pose in cam0: rotation vector (rad) and translation (m).
+    /// Target pose in cam0: rotation vector (axis × angle), radians.
     pub rvec_rad: [f64; 3],
     /// Target pose in cam0: translation, metres.
     pub tvec_m: [f64; 3],
+    /// One-sigma uncertainty of `rvec_rad`, radians.
+    #[serde(default)]
+    pub rvec_std_rad: [f64; 3],
+    /// One-sigma uncertainty of `tvec_m`, metres.
+    #[serde(default)]
+    pub tvec_std_m: [f64; 3],
 }
 
 /// One-sigma uncertainties of a camera's parameters (same keys as [`Camera`]).

@@ -354,6 +354,8 @@ fn build_file(
             .map(|r| (r.iter().map(|e| e.norm_squared()).sum::<f64>() / r.len() as f64).sqrt())
             .collect();
         let rv = st.poses[v].rvec();
+        let o = nc * bundle::CAMERA_PARAMS + 6 * v;
+        let po = &rep.std_full[o..o + 6];
         let t = st.poses[v].translation;
         views.push(ViewReport {
             file: name.clone(),
@@ -364,6 +366,8 @@ fn build_file(
                 .collect(),
             rvec_rad: [rv.x, rv.y, rv.z],
             tvec_m: [t.x, t.y, t.z],
+            rvec_std_rad: [po[0], po[1], po[2]],
+            tvec_std_m: [po[3], po[4], po[5]],
         });
     }
     let s = &rep.std_full;

@@ -70,6 +70,7 @@ fn main() -> anyhow::Result<()> {
     if which == "study" {
         cfg.bundle.free_distortion = [true, false, false, false, false];
     }
+    cfg.bundle.fix_principal_point = std::env::var("FIX_PP").is_ok();
     let t0 = Instant::now();
     let out = calibration::calibrate(&views, &target, &cfg)?;
     eprintln!(

@@ -103,6 +103,9 @@ struct CalibrateArgs {
     /// Also adjust the skew.
     #[arg(long)]
     free_skew: bool,
+    /// Hold the principal point at the image centre (narrow-field cameras).
+    #[arg(long)]
+    fix_principal_point: bool,
     /// Initial focal length in pixels (0: estimate from the views).
     #[arg(long, default_value_t = 0.0)]
     focal_guess_px: f64,
@@ -130,6 +133,7 @@ fn calibrate(a: CalibrateArgs, quiet: bool) -> anyhow::Result<()> {
     }
     cfg.bundle.free_distortion = free;
     cfg.bundle.free_skew = a.free_skew;
+    cfg.bundle.fix_principal_point = a.fix_principal_point;
     cfg.bundle.focal_guess_px = a.focal_guess_px;
     cfg.show_progress = !quiet;
     let t0 = std::time::Instant::now();

@@ -46,6 +46,9 @@ pub struct BundleConfig {
     pub free_distortion: [bool; 5],
     /// Adjust the skew (otherwise fixed at 0).
     pub free_skew: bool,
+    /// Hold the principal point at its initial value (the image centre): for narrow-field
+    /// cameras whose principal point the views cannot determine.
+    pub fix_principal_point: bool,
     /// Largest number of residual evaluations, as a multiple of (parameters + 1).
     pub patience: usize,
     /// Relative tolerance of the LM stopping tests (ftol = xtol = gtol).
@@ -59,6 +62,7 @@ impl Default for BundleConfig {
         BundleConfig {
             free_distortion: [true, true, true, true, false],
             free_skew: false,
+            fix_principal_point: false,
             patience: 200,
             tolerance: 1e-12,
             focal_guess_px: 0.0,
@@ -426,7 +430,10 @@ pub fn adjust(
     let mut free = Vec::new();
     for c in 0..nc {
         let o = c * CAMERA_PARAMS;
-        free.extend([o, o + 1, o + 2, o + 3]);
+        free.extend([o, o + 1]);
+        if !cfg.fix_principal_point {
+            free.extend([o + 2, o + 3]);
+        }
         if cfg.free_skew {
             free.push(o + 4);
         }

@@ -134,10 +134,10 @@ fn run(rig: &StereoRig, n: usize, cfg: &CalibrationConfig) -> (CalibrationFile, 
 const STUDY_FX_REL: f64 = 1e-3;
 const STUDY_T_REL: f64 = 1e-3;
 /// The relative rotation is bounded by the principal point, which a 1.7° field of view
-/// hardly determines (σ(cx) ≈ 5–18 px ⇒ σ(R) ≈ 0.08°): the check is that the error stays
+/// hardly determines (σ(cx) ≈ 4–15 px ⇒ σ(R) ≈ 0.06°): the check is that the error stays
 /// within 3 of the reported standard deviations, not the 0.01° goal (not reached).
 const STUDY_ROT_SIGMAS: f64 = 3.0;
-/// 1 % noise on 8-bit images gives ≈ 0.016 px centroid noise.
+/// 1 % noise on 8-bit images gives ≈ 0.012 px centroid noise on ≈ 10 px dots.
 const STUDY_RMS_PX: f64 = 0.03;
 /// Triangulated grid shape error (after rigid alignment): 2 µm is 0.02 px at 95 µm/px.
 const STUDY_SHAPE_M: f64 = 2e-6;
@@ -168,8 +168,8 @@ fn study_like_rig() {
     assert_eq!(out.views.len(), 20);
 }
 
-/// Moderate rig: the wide field determines everything well; observed errors are 2–5×
-/// smaller than these bounds (seed 11: fx 1.3e-4, pp 0.23 px, |T| 8e-5, R 0.004°).
+/// Moderate rig: the wide field determines everything well; observed errors are 3–10×
+/// smaller than these bounds (seed 11: fx 6e-5, pp 0.15 px, |T| 3e-5, R 0.0018°).
 const MOD_FX_REL: f64 = 3e-4;
 const MOD_PP_PX: f64 = 0.5;
 const MOD_T_REL: f64 = 3e-4;
@@ -241,29 +241,38 @@ fn three_views_are_flagged_weak() {
     );
 }
 
+/// "Not confident nonsense": the focal-length error of a weak set stays within this many
+/// reported standard deviations.
+const WEAK_FX_SIGMAS: f64 = 4.0;
+
 #[test]
 fn fronto_parallel_views_are_flagged_weak() {
     let mut rig = dots::moderate_rig(9);
     rig.sampling.max_tilt_deg = 2.0;
-    let (out, _) = run(&rig, 6, &CalibrationConfig::default());
+    let (out, e) = run(&rig, 6, &CalibrationConfig::default());
     assert!(
         out.warnings.iter().any(|w| w.contains("tilted by")),
         "{:?}",
         out.warnings
     );
     assert!(
-        out.warnings
-            .iter()
-            .any(|w| w.contains("focal length uncertain")),
+        out.warnings.iter().any(|w| w.contains("near-singular")),
         "{:?}",
         out.warnings
     );
+    for c in 0..2 {
+        let sigma_rel = out.std.cameras[c].fx / out.cameras[c].fx;
+        assert!(
+            e.fx_rel[c].abs() < WEAK_FX_SIGMAS * sigma_rel,
+            "cam{c}: {e:?}, σ/f = {sigma_rel}"
+        );
+    }
 }
 
 /// Centroid accuracy of the detector alone: detected centres, corrected for the
 /// perspective bias with the true camera and pose, against the true projections.
-/// 1 % noise on ≈ 35 px dots: ≈ 0.01 px; systematic pixelisation error < 0.005 px.
-const DETECT_RMS_PX: f64 = 0.02;
+/// 1 % noise on ≈ 35 px dots gives ≈ 0.007 px; systematic pixelisation error < 0.005 px.
+const DETECT_RMS_PX: f64 = 0.015;
 
 #[test]
 fn detected_centres_match_projections() {

@@ -262,6 +262,8 @@ fn weighted_centroid(
     const REACH: f64 = 3.2;
     const RING_IN: f64 = 2.7;
     const RING_OUT: f64 = 3.7;
+    // Weights within this many background-noise sigmas of 0 or 1 are clipped.
+    const NOISE_FLOOR_SIGMAS: f64 = 3.0;
     let ext = RING_OUT / 2.0 * 2.0 * (cxx.max(cyy)).sqrt() + 2.0;
     let x0 = (c.x - ext).floor().max(0.0) as usize;
     let x1 = ((c.x + ext).ceil() as usize).min(w - 1);
@@ -294,6 +296,20 @@ fn weighted_centroid(
         return None;
     }
     let dot = dsum / dn;
+    // Noise of the background from the plane fit's residuals: weights below a noise floor
+    // are clipped, so background pixels add no noise to the centroid (the clipping is
+    // symmetric, which keeps a symmetric dot's centroid unbiased).
+    let (mut rs, mut rn) = (0.0f64, 0.0f64);
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            if (RING_IN..RING_OUT).contains(&d2(x, y).sqrt()) {
+                let r = img[y * w + x] - (bg.x + bg.y * (x as f64 - c.x) + bg.z * (y as f64 - c.y));
+                rs += r * r;
+                rn += 1.0;
+            }
+        }
+    }
+    let noise = (rs / rn.max(1.0)).sqrt();
     let (mut sw, mut swx, mut swy) = (0.0, 0.0, 0.0);
     for y in y0..=y1 {
         for x in x0..=x1 {
@@ -305,7 +321,9 @@ fn weighted_centroid(
             if b - dot <= 0.0 {
                 return None;
             }
-            let wgt = ((b - img[y * w + x]) / (b - dot)).clamp(0.0, 1.0);
+            let floor = (NOISE_FLOOR_SIGMAS * noise / (b - dot)).min(0.3);
+            let frac = (b - img[y * w + x]) / (b - dot);
+            let wgt = ((frac - floor) / (1.0 - 2.0 * floor)).clamp(0.0, 1.0);
             sw += wgt;
             swx += wgt * dx;
             swy += wgt * dy;

@@ -531,4 +531,26 @@ mod tests {
         let b = s.to_pose().unwrap();
         assert!((b.rvec() - a.rvec()).norm() < 1e-12);
     }
+
+    proptest::proptest! {
+        #[test]
+        fn distortion_round_trip_and_jacobian(
+            k1 in -0.3f64..0.3, k2 in -0.1f64..0.1, p1 in -2e-3f64..2e-3, p2 in -2e-3f64..2e-3,
+            k3 in -0.05f64..0.05, x in -0.3f64..0.3, y in -0.3f64..0.3,
+        ) {
+            let mut c = cam();
+            c.dist = [k1, k2, p1, p2, k3];
+            let p = Vector2::new(x, y);
+            let back = c.undistort(c.distort(p)).unwrap();
+            proptest::prop_assert!((back - p).norm() < 1e-11);
+            let j = c.distort_jacobian(p);
+            let h = 1e-6;
+            for k in 0..2 {
+                let mut dp = Vector2::zeros();
+                dp[k] = h;
+                let fd = (c.distort(p + dp) - c.distort(p - dp)) / (2.0 * h);
+                proptest::prop_assert!((fd - j.column(k)).norm() < 1e-8);
+            }
+        }
+    }
 }

@@ -356,3 +356,32 @@ fn too_few_views_is_an_error() {
     let e = calibration::calibrate(&views, &t, &CalibrationConfig::default()).unwrap_err();
     assert!(e.to_string().contains("usable view"), "{e}");
 }
+
+/// Dots large against the automatic threshold window (≈ 60 px dots, 73 px window) are still
+/// found, numbered and centred.
+#[test]
+fn large_dots_are_found() {
+    let t = Target {
+        rows: 4,
+        cols: 5,
+        spacing: 0.002,
+        dot_diameter: 0.0015,
+        dark_dots: true,
+        marker_diameter: None,
+        markers: vec![],
+    };
+    let cam = Camera::pinhole(1600.0, 1600.0, 460, 360);
+    let pose = Pose::from_rvec(
+        Vector3::new(0.1, -0.15, 0.05),
+        Vector3::new(-0.004, -0.003, 0.04),
+    );
+    let frame = dots::render_view(&cam, &pose, &t, &DotsRenderConfig::default(), 1).unwrap();
+    let g = detect::detect_grid(&frame, &t, &Default::default()).unwrap();
+    for (i, p) in t.points().iter().enumerate() {
+        let truth = cam.project(&pose.apply(p)).unwrap();
+        assert!(
+            (g.centres_px[i] - truth).norm() < NUMBERING_TOL_PX,
+            "dot {i}"
+        );
+    }
+}

@@ -19,10 +19,18 @@ fn save(frame: &Frame, path: &Path) {
 
 /// Render `n` study-like stereo views into `dir/cam0`, `dir/cam1`; returns the rig.
 fn write_views(dir: &Path, n: usize, seed: u64) -> dots::StereoRig {
+    write_views_bits(dir, n, seed, 8)
+}
+
+fn write_views_bits(dir: &Path, n: usize, seed: u64, bit_depth: u8) -> dots::StereoRig {
     let rig = dots::study_like_rig(seed);
     let t = Target::load(&target_path()).unwrap();
     let poses = dots::random_poses(&t, &rig.cameras, n, &rig.sampling).unwrap();
-    let views = dots::render_views(&rig.cameras, &poses, &t, &DotsRenderConfig::default()).unwrap();
+    let cfg = DotsRenderConfig {
+        bit_depth,
+        ..Default::default()
+    };
+    let views = dots::render_views(&rig.cameras, &poses, &t, &cfg).unwrap();
     for c in 0..2 {
         std::fs::create_dir_all(dir.join(format!("cam{c}"))).unwrap();
     }
@@ -100,8 +108,9 @@ fn stereo_calibration_writes_calib_json_and_skips_a_blank_view() {
 
 #[test]
 fn single_camera_has_no_stereo_block() {
+    // 10-bit frames (16-bit TIFF samples with MaxSampleValue = 1023), as the HPV-X2 writes.
     let tmp = tempfile::tempdir().unwrap();
-    write_views(tmp.path(), 5, 4);
+    let rig = write_views_bits(tmp.path(), 5, 4, 10);
     std::fs::remove_dir_all(tmp.path().join("cam1")).unwrap();
     let out = tmp.path().join("calib.json");
     calibrate(tmp.path(), &out)
@@ -113,6 +122,11 @@ fn single_camera_has_no_stereo_block() {
     assert_eq!(v["cameras"].as_array().unwrap().len(), 1);
     assert!(v.get("stereo").is_none());
     assert_eq!(v["views"][0]["rms_px"].as_array().unwrap().len(), 1);
+    let fx = v["cameras"][0]["fx"].as_f64().unwrap();
+    assert!(
+        (fx / rig.cameras[0].0.fx - 1.0).abs() < CLI_FX_REL,
+        "fx {fx}"
+    );
 }
 
 #[test]

@@ -286,7 +286,7 @@ pub fn calibrate_points(
         pb.inc(1);
     }
     pb.finish_and_clear();
-    Ok(build_file(&names, skipped, &report, target, cfg))
+    Ok(build_file(&names, skipped, &report, cfg))
 }
 
 fn progress_bar(show: bool, len: u64, msg: &'static str) -> ProgressBar {
@@ -341,7 +341,6 @@ fn build_file(
     names: &[String],
     skipped: Vec<String>,
     rep: &bundle::BundleReport,
-    target: &Target,
     cfg: &CalibrationConfig,
 ) -> CalibrationFile {
     let st = &rep.state;
@@ -456,7 +455,6 @@ fn build_file(
             }
         }
     }
-    let _ = target;
     CalibrationFile {
         cameras: st.cameras.clone(),
         stereo: st.stereo.as_ref().map(StereoExtrinsics::from_pose),

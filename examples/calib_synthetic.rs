@@ -123,6 +123,38 @@ fn main() -> anyhow::Result<()> {
                     .collect()
             })
             .collect();
+        // The same centres with their perspective bias removed (shockdic's final estimate),
+        // to compare the adjustments alone.
+        let stereo = out.stereo_pose()?.unwrap_or_default();
+        let mut corrected = Vec::new();
+        let mut k = 0;
+        for v in &pts {
+            if v.points.iter().any(|p| p.is_err()) {
+                corrected.push(Vec::new());
+                continue;
+            }
+            let r = &out.views[k];
+            k += 1;
+            let pose = calibration::Pose::from_rvec(r.rvec_rad.into(), r.tvec_m.into());
+            let mut cams = Vec::new();
+            for (c, p) in v.points.iter().enumerate() {
+                let p = p.as_ref().map_err(|e| anyhow::anyhow!("{e}"))?;
+                let pc = if c == 0 { pose } else { stereo.compose(&pose) };
+                let mut q = Vec::new();
+                for (d, uv) in p.iter().enumerate() {
+                    let b = shockdic::calibration::detect::centroid_bias_px(
+                        &out.cameras[c],
+                        &pc,
+                        &target.points()[d],
+                        target.diameter_of(d) / 2.0,
+                    )
+                    .ok_or_else(|| anyhow::anyhow!("bias"))?;
+                    q.push([uv.x - b.x, uv.y - b.y]);
+                }
+                cams.push(q);
+            }
+            corrected.push(cams);
+        }
         let truth: Vec<serde_json::Value> = rig
             .cameras
             .iter()
@@ -131,6 +163,7 @@ fn main() -> anyhow::Result<()> {
         let j = serde_json::json!({
             "object_points": obj,
             "image_points": img,
+            "image_points_corrected": corrected,
             "size": [rig.cameras[0].0.width, rig.cameras[0].0.height],
             "truth": {"cameras": truth, "stereo": calibration::StereoExtrinsics::from_pose(&truth_s)},
             "shockdic": out,

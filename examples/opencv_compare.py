@@ -28,7 +28,10 @@ if "p1" not in free or "p2" not in free:
     flags |= cv2.CALIB_ZERO_TANGENT_DIST
 obj = np.array(d["object_points"], np.float32)
 size = tuple(d["size"])
-views = [v for v in d["image_points"] if all(len(c) == len(obj) for c in v)]
+# CORRECTED=1: the centres with shockdic's perspective-bias correction (adjustment alone).
+import os
+key = "image_points_corrected" if os.environ.get("CORRECTED") else "image_points"
+views = [v for v in d[key] if len(v) == 2 and all(len(c) == len(obj) for c in v)]
 imgs = [[np.array(v[c], np.float32).reshape(-1, 1, 2) for v in views] for c in range(2)]
 objs = [obj.reshape(-1, 1, 3)] * len(views)
 crit = (cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS, 500, 1e-15)

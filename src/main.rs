@@ -73,6 +73,13 @@ enum Command {
     /// Run the 2-D shock solver on a scene file (plate impact) and write the free-surface
     /// record, snapshots and a summary.
     Simulate(SimulateArgs),
+    /// Subset DIC of a deformed frame against a reference frame (IC-GN, ZNSSD, B-spline).
+    ///
+    /// Writes a CSV with header x,y,u,v,cc,status,sigma_u,sigma_v,du_dx,du_dy,dv_dx,dv_dy,iterations
+    /// (px; failed points have NaN u, v and a status saying why).
+    Correlate(CorrelateArgs),
+    /// Render a synthetic experiment (frame stacks, calibration views, truth) from a scene.
+    Synth(SynthArgs),
     /// Us–up and power-law fits across several experiments.
     Fit {
         /// CSV with columns name, up_mps, shock_velocity_mps, stress_pa, rise_time_s,
@@ -172,6 +179,113 @@ fn calibrate(a: CalibrateArgs, quiet: bool) -> anyhow::Result<()> {
 }
 
 #[derive(clap::Args)]
+struct CorrelateArgs {
+    /// Reference frame (TIFF).
+    reference: PathBuf,
+    /// Deformed frame (TIFF), same size.
+    deformed: PathBuf,
+    /// Subset side, px (odd).
+    #[arg(long, default_value_t = 21)]
+    subset: usize,
+    /// Grid spacing, px.
+    #[arg(long, default_value_t = 1)]
+    step: usize,
+    /// Subset centres to correlate, x0,y0,x1,y1 (inclusive, px); default: the whole frame.
+    #[arg(long)]
+    roi: Option<String>,
+    /// FFT-CC search radius for the initial guess, px (≥ the largest displacement).
+    #[arg(long, default_value_t = 32)]
+    search: usize,
+    /// Minimum ZNCC of a valid point.
+    #[arg(long, default_value_t = 0.9)]
+    min_cc: f64,
+    /// Worker threads (0 = all cores).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+    /// Stereo: REF is cam0, DEF is cam1 of this calib.json; matches farther than
+    /// --epipolar-px from their epipolar line are flagged off_epipolar.
+    #[arg(long)]
+    calib: Option<PathBuf>,
+    /// Largest allowed epipolar distance with --calib, px.
+    #[arg(long, default_value_t = 0.5)]
+    epipolar_px: f64,
+    /// Output CSV.
+    #[arg(short = 'o', long = "output")]
+    output: PathBuf,
+}
+
+fn correlate(a: CorrelateArgs, quiet: bool) -> anyhow::Result<()> {
+    use shockdic::correlation::{correlate, CorrelationConfig, Roi};
+    let reference = shockdic::io::read_frame(&a.reference)?;
+    let deformed = shockdic::io::read_frame(&a.deformed)?;
+    let roi = a
+        .roi
+        .as_deref()
+        .map(str::parse::<Roi>)
+        .transpose()
+        .context("--roi")?;
+    let cfg = CorrelationConfig {
+        subset_px: a.subset,
+        step_px: a.step,
+        roi,
+        search_px: a.search,
+        min_cc: a.min_cc,
+        threads: a.threads,
+        progress: !quiet,
+        ..CorrelationConfig::default()
+    };
+    let stereo = match &a.calib {
+        None => None,
+        Some(path) => {
+            let c = shockdic::calibration::CalibrationFile::load(path)?;
+            let pose = c
+                .stereo_pose()
+                .map_err(|e| e.in_file(path))?
+                .with_context(|| format!("{}: not a stereo calibration", path.display()))?;
+            Some((c.cameras[0], c.cameras[1], pose))
+        }
+    };
+    let t0 = std::time::Instant::now();
+    let mut field = correlate(&reference, &deformed, &cfg).with_context(|| {
+        format!(
+            "correlating {} against {}",
+            a.deformed.display(),
+            a.reference.display()
+        )
+    })?;
+    let secs = t0.elapsed().as_secs_f64();
+    if let Some((cam0, cam1, pose)) = stereo {
+        let rep = shockdic::correlation::epipolar::epipolar_check(
+            &mut field,
+            &cam0,
+            &cam1,
+            &pose,
+            a.epipolar_px,
+        )?;
+        if !quiet {
+            eprintln!(
+                "epipolar check: {} of {} matches off by more than {} px; RMS distance of the rest {:.3} px",
+                rep.flagged, rep.checked, a.epipolar_px, rep.rms_px
+            );
+        }
+    }
+    field.write_csv(&a.output)?;
+    if !quiet {
+        let n = field.points.len();
+        eprintln!(
+            "correlate: {} of {n} points valid ({:.1} %), {:.2} iterations/point, {:.2} s ({:.0} points/s) -> {}",
+            field.valid_count(),
+            100.0 * field.valid_count() as f64 / n.max(1) as f64,
+            field.mean_iterations(),
+            secs,
+            n as f64 / secs.max(1e-9),
+            a.output.display()
+        );
+    }
+    Ok(())
+}
+
+#[derive(clap::Args)]
 struct SimulateArgs {
     /// Scene file (TOML).
     scene: PathBuf,
@@ -204,11 +318,49 @@ fn simulate(a: SimulateArgs, quiet: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
+#[derive(clap::Args)]
+struct SynthArgs {
+    /// Scene file (TOML).
+    scene: PathBuf,
+    /// Output folder (created).
+    #[arg(short, long)]
+    output: PathBuf,
+    /// Format of the truth fields: npy (folder) or h5 (needs the hdf5 feature).
+    #[arg(long, default_value = "npy")]
+    format: String,
+}
+
+fn synth(a: SynthArgs, quiet: bool) -> anyhow::Result<()> {
+    let format: shockdic::io::bundle::BundleFormat = a.format.parse()?;
+    let opts = shockdic::synthetic::experiment::SynthOptions {
+        show_progress: !quiet,
+        format,
+    };
+    let s = shockdic::synthetic::experiment::synth_file(&a.scene, &a.output, &opts)
+        .with_context(|| format!("synth {}", a.scene.display()))?;
+    if !quiet {
+        eprintln!(
+            "synth: {} camera(s) × {} frames rendered in {:.1} s, {} calibration views, fx {:.0} px at {:.3} m{}; results in {}",
+            s.cameras,
+            s.frames,
+            s.render_time_s,
+            s.calibration_views,
+            s.fx_px,
+            s.distance_m,
+            if s.solver { ", motion from the solver" } else { "" },
+            a.output.display()
+        );
+    }
+    Ok(())
+}
+
 fn run(cli: Cli) -> anyhow::Result<()> {
     let quiet = cli.quiet;
     match cli.command {
         Command::Calibrate(a) => calibrate(a, quiet),
         Command::Simulate(a) => simulate(a, quiet),
+        Command::Synth(a) => synth(a, quiet),
+        Command::Correlate(a) => correlate(a, quiet),
         Command::Spline {
             input,
             output,

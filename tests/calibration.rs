@@ -385,3 +385,46 @@ fn large_dots_are_found() {
         );
     }
 }
+
+/// One camera behind a mirror (its images flipped left–right, a left-handed camera) cannot
+/// be a rigid transform of the other: refused with a clear message instead of a bad fit.
+#[test]
+fn one_mirrored_camera_is_refused() {
+    let t = target();
+    let rig = dots::study_like_rig(2);
+    let poses = dots::random_poses(&t, &rig.cameras, 6, &rig.sampling).unwrap();
+    let views: Vec<calibration::ViewPoints> = poses
+        .iter()
+        .enumerate()
+        .map(|(v, pose)| calibration::ViewPoints {
+            name: format!("view_{v:03}.tif"),
+            points: rig
+                .cameras
+                .iter()
+                .enumerate()
+                .map(|(c, (cam, rel))| {
+                    Ok(t.points()
+                        .iter()
+                        .map(|p| {
+                            let uv = cam.project(&rel.compose(pose).apply(p)).unwrap();
+                            // cam1's images flipped left-right.
+                            if c == 1 {
+                                Vector2::new(cam.width as f64 - 1.0 - uv.x, uv.y)
+                            } else {
+                                uv
+                            }
+                        })
+                        .collect())
+                })
+                .collect(),
+        })
+        .collect();
+    let e = calibration::calibrate_points(
+        &views,
+        &[(400, 250), (400, 250)],
+        &t,
+        &CalibrationConfig::default(),
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("mirrored relative to cam0"), "{e}");
+}

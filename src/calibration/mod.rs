@@ -242,6 +242,9 @@ pub fn calibrate_points(
             ),
         ));
     }
+    if nc == 2 {
+        check_handedness(&names, &raw, target)?;
+    }
     let tpts = target.points();
     let stages = nc as u64 + 1 + cfg.bias_iterations as u64;
     let pb = progress_bar(cfg.show_progress, stages, "bundle adjustment");
@@ -287,6 +290,40 @@ pub fn calibrate_points(
     }
     pb.finish_and_clear();
     Ok(build_file(&names, skipped, &report, cfg))
+}
+
+/// Whether the numbered grid appears mirrored (negative handedness) in an image.
+fn is_mirrored(pts: &[Vector2<f64>], target: &Target) -> bool {
+    let (rows, cols) = (target.rows, target.cols);
+    let ucol = pts[cols - 1] - pts[0];
+    let urow = pts[(rows - 1) * cols] - pts[0];
+    ucol.perp(&urow) < 0.0
+}
+
+/// Both cameras must see the grid with the same handedness: a rigid transform cannot map a
+/// direct view onto a mirrored one (one camera behind a mirror is a left-handed camera,
+/// which this model does not represent). Both cameras mirrored is fine.
+fn check_handedness(names: &[String], raw: &bundle::Observations, target: &Target) -> Result<()> {
+    let differ: Vec<&str> = names
+        .iter()
+        .zip(raw)
+        .filter(|(_, v)| is_mirrored(&v[0], target) != is_mirrored(&v[1], target))
+        .map(|(n, _)| n.as_str())
+        .collect();
+    if differ.is_empty() {
+        return Ok(());
+    }
+    Err(Error::invalid(
+        "calibration",
+        format!(
+            "cam1 sees the grid mirrored relative to cam0 in {} of {} views (e.g. {}): one camera \
+             looks through a mirror; flip that camera's images left-right before calibrating (a \
+             left-handed camera is not supported), or view the target through the mirror in both",
+            differ.len(),
+            names.len(),
+            differ[0]
+        ),
+    ))
 }
 
 fn progress_bar(show: bool, len: u64, msg: &'static str) -> ProgressBar {

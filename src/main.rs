@@ -199,6 +199,12 @@ struct CorrelateArgs {
     /// Minimum ZNCC of a valid point.
     #[arg(long, default_value_t = 0.9)]
     min_cc: f64,
+    /// Image noise σ, grey levels, for the low-texture test (default: estimated from REF).
+    #[arg(long)]
+    noise_sigma: Option<f64>,
+    /// IC-GN convergence: largest pixel motion of the last update, px.
+    #[arg(long, default_value_t = 1e-3)]
+    convergence_px: f64,
     /// Worker threads (0 = all cores).
     #[arg(long, default_value_t = 0)]
     threads: usize,
@@ -230,6 +236,8 @@ fn correlate(a: CorrelateArgs, quiet: bool) -> anyhow::Result<()> {
         roi,
         search_px: a.search,
         min_cc: a.min_cc,
+        noise_sigma: a.noise_sigma,
+        convergence_px: a.convergence_px,
         threads: a.threads,
         progress: !quiet,
         ..CorrelationConfig::default()

@@ -107,7 +107,10 @@ pub struct CorrelationConfig {
     pub shape: ShapeFunction,
     /// Interpolation of the deformed frame.
     pub interpolation: Interpolation,
-    /// IC-GN stops when an update moves no subset pixel by more than this, px.
+    /// IC-GN stops when an update moves no subset pixel by more than this, px. Seeds use a
+    /// tenth of it. (Measured at subset 21, step 1: 1e-2 halves the work — 1.04 instead of 2.0
+    /// iterations per point — with unchanged errors for subsets ≥ 17, but the random error of
+    /// 11 px subsets grows by 12 %; hence the default 1e-3.)
     pub convergence_px: f64,
     /// IC-GN iteration cap per point.
     pub max_iterations: usize,
@@ -403,6 +406,9 @@ pub(crate) struct Context<'a> {
     settings: IcgnSettings,
     min_cc: f64,
     min_texture: f64,
+    /// A previous field seeding this one, and its mean valid displacement (rounded).
+    prior: Option<&'a Field>,
+    prior_centre: (isize, isize),
 }
 
 /// Object-safe bridge to the monomorphised IC-GN (one vtable call per point, not per pixel).
@@ -466,6 +472,17 @@ impl Context<'_> {
         guess: Warp,
         sc: &mut Scratch,
     ) -> PointResult {
+        self.solve_with(gi, gj, guess, &self.settings, sc)
+    }
+
+    fn solve_with(
+        &self,
+        gi: usize,
+        gj: usize,
+        guess: Warp,
+        settings: &IcgnSettings,
+        sc: &mut Scratch,
+    ) -> PointResult {
         let (cx, cy) = self.centre(gi, gj);
         if let Err(st) = sc.rs.load(self.reference, cx, cy) {
             return PointResult::failed(st);
@@ -473,7 +490,7 @@ impl Context<'_> {
         if sc.rs.texture < self.min_texture {
             return PointResult::failed(PointStatus::LowTexture);
         }
-        let o = self.def.solve(&sc.rs, guess, &self.settings, &mut sc.line);
+        let o = self.def.solve(&sc.rs, guess, settings, &mut sc.line);
         let mut status = o.status;
         if status == PointStatus::Converged && (o.cc.is_nan() || o.cc < self.min_cc) {
             status = PointStatus::LowCorrelation;
@@ -491,8 +508,25 @@ impl Context<'_> {
     /// Solve grid point `(gi, gj)` from an FFT-CC guess.
     pub(crate) fn solve_seed(&self, gi: usize, gj: usize, sc: &mut Scratch) -> PointResult {
         let (cx, cy) = self.centre(gi, gj);
-        match initial::fft_guess(&mut sc.fft, self.reference, self.deformed, cx, cy) {
-            Some(g) => self.solve_point(gi, gj, g, sc),
+        // Search around the prior solution of this point, else the prior field's mean.
+        let centre = self
+            .prior
+            .and_then(|f| f.points.get(gj * self.grid.nx + gi))
+            .filter(|p| p.status.is_valid())
+            .map_or(self.prior_centre, |p| {
+                (p.u.round() as isize, p.v.round() as isize)
+            });
+        match initial::fft_guess(&mut sc.fft, self.reference, self.deformed, cx, cy, centre) {
+            // Seeds start from a coarse guess and every neighbour inherits their solution:
+            // converge them ten times tighter, so no seed error spreads over the field.
+            Some(g) => {
+                let tight = IcgnSettings {
+                    convergence_px: self.settings.convergence_px / 10.0,
+                    max_iterations: self.settings.max_iterations * 2,
+                    ..self.settings
+                };
+                self.solve_with(gi, gj, g, &tight, sc)
+            }
             None => PointResult::failed(PointStatus::NoInitialGuess),
         }
     }
@@ -508,7 +542,8 @@ pub fn correlate(reference: &Frame, deformed: &Frame, cfg: &CorrelationConfig) -
 
 /// Correlate `deformed` against `reference`, seeding every point from `previous` (a field of
 /// the same grid, typically the preceding frame of a sequence). Points whose seeded solve fails
-/// are retried by propagation from valid neighbours, then from FFT-CC seeds.
+/// are retried by propagation from valid neighbours, then from FFT-CC seeds searched around the
+/// previous solution (so the motion may grow beyond `search_px` over a sequence).
 pub fn correlate_from(
     reference: &Frame,
     deformed: &Frame,
@@ -662,6 +697,20 @@ fn run(
             },
             min_cc: cfg.min_cc,
             min_texture: cfg.min_texture_snr * sigma * sigma,
+            prior: previous,
+            prior_centre: previous.map_or((0, 0), |f| {
+                let (mut su, mut sv, mut n) = (0.0, 0.0, 0.0);
+                for p in f.points.iter().filter(|p| p.status.is_valid()) {
+                    su += p.u;
+                    sv += p.v;
+                    n += 1.0;
+                }
+                if n > 0.0 {
+                    ((su / n).round() as isize, (sv / n).round() as isize)
+                } else {
+                    (0, 0)
+                }
+            }),
         };
         run_grid(&ctx, cfg, previous)
     };

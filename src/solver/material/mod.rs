@@ -63,12 +63,12 @@ impl Material {
 
     /// Bulk modulus at the reference state, `ρ0 C0²` (Pa).
     pub fn bulk_modulus_pa(&self) -> f64 {
-        self.eos.rho0_kgm3 * self.eos.c0_mps * self.eos.c0_mps
+        self.eos.rho0_kgpm3 * self.eos.c0_mps * self.eos.c0_mps
     }
 
     /// Longitudinal (elastic) sound speed at the reference state, `sqrt((K + 4G/3)/ρ0)`.
     pub fn longitudinal_speed_mps(&self) -> f64 {
-        ((self.bulk_modulus_pa() + 4.0 / 3.0 * self.shear_modulus_pa) / self.eos.rho0_kgm3).sqrt()
+        ((self.bulk_modulus_pa() + 4.0 / 3.0 * self.shear_modulus_pa) / self.eos.rho0_kgpm3).sqrt()
     }
 
     /// Reject unphysical parameters with a message naming the material.
@@ -86,8 +86,8 @@ impl Material {
             }
         };
         check(
-            e.rho0_kgm3 > 0.0 && e.rho0_kgm3.is_finite(),
-            "density_kgm3",
+            e.rho0_kgpm3 > 0.0 && e.rho0_kgpm3.is_finite(),
+            "density_kgpm3",
             "must be > 0",
         )?;
         check(
@@ -124,12 +124,12 @@ impl Material {
 
 /// A material entry of the scene's `[materials.NAME]` table: every field optional, laid
 /// over the built-in material of that name (or, for a new name, all of
-/// `density_kgm3`, `c0_mps`, `s` are required).
+/// `density_kgpm3`, `c0_mps`, `s` are required).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct MaterialSpec {
     /// Reference density (kg/m³).
-    pub density_kgm3: Option<f64>,
+    pub density_kgpm3: Option<f64>,
     /// Bulk sound speed C0 (m/s).
     pub c0_mps: Option<f64>,
     /// Hugoniot slope S.
@@ -160,7 +160,7 @@ fn mat(
     Material {
         name: name.to_string(),
         eos: MieGruneisen {
-            rho0_kgm3: rho,
+            rho0_kgpm3: rho,
             c0_mps: c0,
             s,
             gamma0,
@@ -297,7 +297,7 @@ pub fn resolve(name: &str, overrides: &BTreeMap<String, MaterialSpec>) -> Result
             Material {
                 name: name.to_string(),
                 eos: MieGruneisen {
-                    rho0_kgm3: need(s.density_kgm3, "density_kgm3")?,
+                    rho0_kgpm3: need(s.density_kgpm3, "density_kgpm3")?,
                     c0_mps: need(s.c0_mps, "c0_mps")?,
                     s: need(s.s, "s")?,
                     gamma0: 1.0,
@@ -319,8 +319,8 @@ pub fn resolve(name: &str, overrides: &BTreeMap<String, MaterialSpec>) -> Result
         }
     };
     if let Some(s) = spec {
-        if let Some(v) = s.density_kgm3 {
-            m.eos.rho0_kgm3 = v;
+        if let Some(v) = s.density_kgpm3 {
+            m.eos.rho0_kgpm3 = v;
         }
         if let Some(v) = s.c0_mps {
             m.eos.c0_mps = v;

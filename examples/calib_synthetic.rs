@@ -5,6 +5,11 @@
 //! cargo run --release --example calib_synthetic -- study 20 [dump.json]
 //! cargo run --release --example calib_synthetic -- moderate 12 [dump.json]
 //! ```
+//! Environment: `WRITE_DIR=dir` also writes the views as TIFFs (dir/cam0, dir/cam1);
+//! `SEED` (pose seed, default 7), `MIN_TILT`, `MAX_TILT` (degrees), `NOISE` (fraction of full scale), `CLEAN` (no
+//! vignetting, 16-bit); `--mirrored` views the target from behind.
+//! ```text
+//! ```
 use std::time::Instant;
 
 use shockdic::calibration::{self, detect_views, CalibrationConfig, Target};
@@ -16,12 +21,20 @@ fn main() -> anyhow::Result<()> {
     let n: usize = args.get(2).map(|s| s.parse()).transpose()?.unwrap_or(20);
     let dump = args.get(3);
     let behind = args.iter().any(|a| a == "--mirrored");
+    let seed: u64 = std::env::var("SEED")
+        .ok()
+        .map(|s| s.parse())
+        .transpose()?
+        .unwrap_or(7);
     let mut rig = match which {
-        "study" => dots::study_like_rig(7),
-        "moderate" => dots::moderate_rig(7),
+        "study" => dots::study_like_rig(seed),
+        "moderate" => dots::moderate_rig(seed),
         other => anyhow::bail!("unknown rig {other} (study | moderate)"),
     };
     rig.sampling.from_behind = behind;
+    if let Ok(t) = std::env::var("MAX_TILT") {
+        rig.sampling.max_tilt_deg = t.parse()?;
+    }
     if let Ok(t) = std::env::var("MIN_TILT") {
         rig.sampling.min_tilt_deg = t.parse()?;
     }
@@ -38,6 +51,16 @@ fn main() -> anyhow::Result<()> {
         rcfg.bit_depth = 16;
     }
     let views = dots::render_views(&rig.cameras, &poses, &target, &rcfg)?;
+    if let Ok(dir) = std::env::var("WRITE_DIR") {
+        // Write the views as 8-bit TIFFs for `shockdic calibrate DIR`.
+        for v in &views {
+            for (c, f) in v.frames.iter().enumerate() {
+                let d = std::path::Path::new(&dir).join(format!("cam{c}"));
+                std::fs::create_dir_all(&d)?;
+                shockdic::io::write_frame_tiff(d.join(&v.name), f)?;
+            }
+        }
+    }
     eprintln!(
         "rendered {} views in {:.1} s",
         views.len(),
@@ -47,6 +70,7 @@ fn main() -> anyhow::Result<()> {
     if which == "study" {
         cfg.bundle.free_distortion = [true, false, false, false, false];
     }
+    cfg.bundle.fix_principal_point = std::env::var("FIX_PP").is_ok();
     let t0 = Instant::now();
     let out = calibration::calibrate(&views, &target, &cfg)?;
     eprintln!(
@@ -99,6 +123,38 @@ fn main() -> anyhow::Result<()> {
                     .collect()
             })
             .collect();
+        // The same centres with their perspective bias removed (shockdic's final estimate),
+        // to compare the adjustments alone.
+        let stereo = out.stereo_pose()?.unwrap_or_default();
+        let mut corrected = Vec::new();
+        let mut k = 0;
+        for v in &pts {
+            if v.points.iter().any(|p| p.is_err()) {
+                corrected.push(Vec::new());
+                continue;
+            }
+            let r = &out.views[k];
+            k += 1;
+            let pose = calibration::Pose::from_rvec(r.rvec_rad.into(), r.tvec_m.into());
+            let mut cams = Vec::new();
+            for (c, p) in v.points.iter().enumerate() {
+                let p = p.as_ref().map_err(|e| anyhow::anyhow!("{e}"))?;
+                let pc = if c == 0 { pose } else { stereo.compose(&pose) };
+                let mut q = Vec::new();
+                for (d, uv) in p.iter().enumerate() {
+                    let b = shockdic::calibration::detect::centroid_bias_px(
+                        &out.cameras[c],
+                        &pc,
+                        &target.points()[d],
+                        target.diameter_of(d) / 2.0,
+                    )
+                    .ok_or_else(|| anyhow::anyhow!("bias"))?;
+                    q.push([uv.x - b.x, uv.y - b.y]);
+                }
+                cams.push(q);
+            }
+            corrected.push(cams);
+        }
         let truth: Vec<serde_json::Value> = rig
             .cameras
             .iter()
@@ -107,6 +163,7 @@ fn main() -> anyhow::Result<()> {
         let j = serde_json::json!({
             "object_points": obj,
             "image_points": img,
+            "image_points_corrected": corrected,
             "size": [rig.cameras[0].0.width, rig.cameras[0].0.height],
             "truth": {"cameras": truth, "stereo": calibration::StereoExtrinsics::from_pose(&truth_s)},
             "shockdic": out,

@@ -46,6 +46,9 @@ pub struct BundleConfig {
     pub free_distortion: [bool; 5],
     /// Adjust the skew (otherwise fixed at 0).
     pub free_skew: bool,
+    /// Hold the principal point at its initial value (the image centre): for narrow-field
+    /// cameras whose principal point the views cannot determine.
+    pub fix_principal_point: bool,
     /// Largest number of residual evaluations, as a multiple of (parameters + 1).
     pub patience: usize,
     /// Relative tolerance of the LM stopping tests (ftol = xtol = gtol).
@@ -59,6 +62,7 @@ impl Default for BundleConfig {
         BundleConfig {
             free_distortion: [true, true, true, true, false],
             free_skew: false,
+            fix_principal_point: false,
             patience: 200,
             tolerance: 1e-12,
             focal_guess_px: 0.0,
@@ -392,8 +396,11 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
     }
 }
 
-/// Adjust `init` to the observations. `free_cameras = false` keeps the intrinsics fixed
-/// (used for no stage at present, but cheap to keep general).
+/// Adjust `init` to the observations `obs[view][camera][dot]` of the target points `pts`.
+///
+/// Fails with [`Error::NotConverged`] unless the LM terminates on its ftol/xtol/gtol tests
+/// (or reports that no further improvement is possible in floating point, which happens
+/// when the residuals are at the rounding level).
 pub fn adjust(
     pts: &[Vector3<f64>],
     obs: &Observations,
@@ -423,7 +430,10 @@ pub fn adjust(
     let mut free = Vec::new();
     for c in 0..nc {
         let o = c * CAMERA_PARAMS;
-        free.extend([o, o + 1, o + 2, o + 3]);
+        free.extend([o, o + 1]);
+        if !cfg.fix_principal_point {
+            free.extend([o + 2, o + 3]);
+        }
         if cfg.free_skew {
             free.push(o + 4);
         }
@@ -708,5 +718,77 @@ mod tests {
             let err = (fd - j.column(k)).norm() / (j.column(k).norm() + 1e-9);
             assert!(err < 1e-5, "param {} rel err {err}", param_name(i, 2, 1));
         }
+    }
+
+    #[test]
+    fn adjust_recovers_exact_parameters_from_perfect_observations() {
+        // Exact projections of a 7×7 grid in 6 views of a stereo rig; start 2 % off in f,
+        // 5 px off in the principal point, with zero distortion and perturbed poses.
+        let pts: Vec<Vector3<f64>> = (0..49)
+            .map(|i| Vector3::new((i % 7) as f64 * 0.003, (i / 7) as f64 * 0.003, 0.0))
+            .collect();
+        let mut c0 = Camera::pinhole(2400.0, 2395.0, 1024, 768);
+        c0.cx += 7.0;
+        c0.dist = [-0.2, 0.08, 0.0005, -0.0003, 0.0];
+        let mut c1 = c0;
+        c1.fx = 2410.0;
+        c1.cy -= 4.0;
+        let stereo = Pose::from_rvec(
+            Vector3::new(0.01, -0.27, 0.005),
+            Vector3::new(0.02, 0.001, 0.003),
+        );
+        let poses: Vec<Pose> = (0..6)
+            .map(|k| {
+                let a = k as f64;
+                Pose::from_rvec(
+                    Vector3::new(0.4 * (a * 1.3).sin(), 0.4 * (a * 0.7).cos(), 0.1 * a),
+                    Vector3::new(-0.009, -0.009, 0.08 + 0.004 * a),
+                )
+            })
+            .collect();
+        let truth = BundleState {
+            cameras: vec![c0, c1],
+            poses: poses.clone(),
+            stereo: Some(stereo),
+        };
+        let obs: Observations = poses
+            .iter()
+            .map(|p| {
+                [*p, stereo.compose(p)]
+                    .iter()
+                    .zip([c0, c1])
+                    .map(|(q, c)| {
+                        pts.iter()
+                            .map(|x| c.project(&q.apply(x)).unwrap())
+                            .collect()
+                    })
+                    .collect()
+            })
+            .collect();
+        let mut init = truth.clone();
+        for c in init.cameras.iter_mut() {
+            c.fx *= 1.02;
+            c.fy *= 1.02;
+            c.cx += 5.0;
+            c.dist = [0.0; 5];
+        }
+        for p in init.poses.iter_mut() {
+            *p = Pose::from_rvec(
+                p.rvec() + Vector3::new(0.01, -0.01, 0.005),
+                p.translation * 1.01,
+            );
+        }
+        let rep = adjust(&pts, &obs, &init, &BundleConfig::default()).unwrap();
+        assert!(rep.rms_px < 1e-6, "rms {}", rep.rms_px);
+        for (e, t) in rep.state.cameras.iter().zip(&truth.cameras) {
+            assert!(
+                (e.fx / t.fx - 1.0).abs() < 1e-7 && (e.cx - t.cx).abs() < 1e-4,
+                "{e:?} vs {t:?}"
+            );
+            assert!((e.dist[0] - t.dist[0]).abs() < 1e-6);
+        }
+        let s = rep.state.stereo.unwrap();
+        assert!((s.rvec() - stereo.rvec()).norm() < 1e-8);
+        assert!((s.translation - stereo.translation).norm() < 1e-9);
     }
 }

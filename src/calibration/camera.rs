@@ -344,10 +344,16 @@ pub struct ViewReport {
     /// Reprojection residual (detected − projected, pixels) of every dot, per camera,
     /// in row-major grid order: `residuals_px[camera][row * cols + col] = [du, dv]`.
     pub residuals_px: Vec<Vec<[f64; 2]>>,
-    /// Target pose in cam0: rotation vector (rad) and translation (m).
+    /// Target pose in cam0: rotation vector (axis × angle), radians.
     pub rvec_rad: [f64; 3],
     /// Target pose in cam0: translation, metres.
     pub tvec_m: [f64; 3],
+    /// One-sigma uncertainty of `rvec_rad`, radians.
+    #[serde(default)]
+    pub rvec_std_rad: [f64; 3],
+    /// One-sigma uncertainty of `tvec_m`, metres.
+    #[serde(default)]
+    pub tvec_std_m: [f64; 3],
 }
 
 /// One-sigma uncertainties of a camera's parameters (same keys as [`Camera`]).
@@ -524,5 +530,27 @@ mod tests {
         let s = StereoExtrinsics::from_pose(&a);
         let b = s.to_pose().unwrap();
         assert!((b.rvec() - a.rvec()).norm() < 1e-12);
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn distortion_round_trip_and_jacobian(
+            k1 in -0.3f64..0.3, k2 in -0.1f64..0.1, p1 in -2e-3f64..2e-3, p2 in -2e-3f64..2e-3,
+            k3 in -0.05f64..0.05, x in -0.3f64..0.3, y in -0.3f64..0.3,
+        ) {
+            let mut c = cam();
+            c.dist = [k1, k2, p1, p2, k3];
+            let p = Vector2::new(x, y);
+            let back = c.undistort(c.distort(p)).unwrap();
+            proptest::prop_assert!((back - p).norm() < 1e-11);
+            let j = c.distort_jacobian(p);
+            let h = 1e-6;
+            for k in 0..2 {
+                let mut dp = Vector2::zeros();
+                dp[k] = h;
+                let fd = (c.distort(p + dp) - c.distort(p - dp)) / (2.0 * h);
+                proptest::prop_assert!((fd - j.column(k)).norm() < 1e-8);
+            }
+        }
     }
 }

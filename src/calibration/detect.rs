@@ -262,6 +262,8 @@ fn weighted_centroid(
     const REACH: f64 = 3.2;
     const RING_IN: f64 = 2.7;
     const RING_OUT: f64 = 3.7;
+    // Weights within this many background-noise sigmas of 0 or 1 are clipped.
+    const NOISE_FLOOR_SIGMAS: f64 = 3.0;
     let ext = RING_OUT / 2.0 * 2.0 * (cxx.max(cyy)).sqrt() + 2.0;
     let x0 = (c.x - ext).floor().max(0.0) as usize;
     let x1 = ((c.x + ext).ceil() as usize).min(w - 1);
@@ -294,6 +296,20 @@ fn weighted_centroid(
         return None;
     }
     let dot = dsum / dn;
+    // Noise of the background from the plane fit's residuals: weights below a noise floor
+    // are clipped, so background pixels add no noise to the centroid (the clipping is
+    // symmetric, which keeps a symmetric dot's centroid unbiased).
+    let (mut rs, mut rn) = (0.0f64, 0.0f64);
+    for y in y0..=y1 {
+        for x in x0..=x1 {
+            if (RING_IN..RING_OUT).contains(&d2(x, y).sqrt()) {
+                let r = img[y * w + x] - (bg.x + bg.y * (x as f64 - c.x) + bg.z * (y as f64 - c.y));
+                rs += r * r;
+                rn += 1.0;
+            }
+        }
+    }
+    let noise = (rs / rn.max(1.0)).sqrt();
     let (mut sw, mut swx, mut swy) = (0.0, 0.0, 0.0);
     for y in y0..=y1 {
         for x in x0..=x1 {
@@ -305,7 +321,9 @@ fn weighted_centroid(
             if b - dot <= 0.0 {
                 return None;
             }
-            let wgt = ((b - img[y * w + x]) / (b - dot)).clamp(0.0, 1.0);
+            let floor = (NOISE_FLOOR_SIGMAS * noise / (b - dot)).min(0.3);
+            let frac = (b - img[y * w + x]) / (b - dot);
+            let wgt = ((frac - floor) / (1.0 - 2.0 * floor)).clamp(0.0, 1.0);
             sw += wgt;
             swx += wgt * dx;
             swy += wgt * dy;
@@ -329,6 +347,13 @@ pub fn detect_grid(frame: &Frame, target: &Target, cfg: &DetectConfig) -> Result
 /// Number detected dots on the target grid (see the module docs).
 pub fn order_grid(dots: &[Dot], target: &Target, cfg: &DetectConfig) -> Result<GridDetection> {
     let n = target.len();
+    let cleaned;
+    let dots = if dots.len() > n {
+        cleaned = drop_isolated(dots);
+        &cleaned[..]
+    } else {
+        dots
+    };
     if dots.len() != n {
         return Err(Error::invalid(
             "grid",
@@ -486,6 +511,41 @@ pub fn order_grid(dots: &[Dot], target: &Target, cfg: &DetectConfig) -> Result<G
         centres_px: centres,
         mirrored: ucol.perp(&urow) < 0.0,
     })
+}
+
+/// Remove blobs that are not part of a regular arrangement: a grid dot's second-nearest
+/// neighbour is about one pitch away, clutter's is much farther (repeated until stable).
+fn drop_isolated(dots: &[Dot]) -> Vec<Dot> {
+    let mut cur = dots.to_vec();
+    loop {
+        if cur.len() < 3 {
+            return cur;
+        }
+        let d2: Vec<f64> = cur
+            .iter()
+            .map(|a| {
+                let mut d: Vec<f64> = cur
+                    .iter()
+                    .map(|b| (a.centre_px - b.centre_px).norm())
+                    .collect();
+                d.sort_by(f64::total_cmp);
+                d[2]
+            })
+            .collect();
+        let mut sorted = d2.clone();
+        sorted.sort_by(f64::total_cmp);
+        let med = sorted[sorted.len() / 2];
+        let next: Vec<Dot> = cur
+            .iter()
+            .zip(&d2)
+            .filter(|(_, &d)| d < 1.5 * med)
+            .map(|(a, _)| *a)
+            .collect();
+        if next.len() == cur.len() {
+            return cur;
+        }
+        cur = next;
+    }
 }
 
 /// Assign each point to a grid node through `h` (image → grid); `None` unless every node
@@ -694,6 +754,46 @@ mod tests {
                 assert!((down - r * Vector2::new(0.0, 20.0)).norm() < 1e-9);
             }
         }
+    }
+
+    #[test]
+    fn isolated_clutter_is_ignored() {
+        let t = target(true);
+        let mut d = dots(&t, 25.0, false);
+        for p in [(20.0, 20.0), (580.0, 40.0), (300.0, 590.0)] {
+            d.push(Dot {
+                centre_px: Vector2::new(p.0, p.1),
+                area_px: 100.0,
+            });
+        }
+        let g = order_grid(&d, &t, &DetectConfig::default()).unwrap();
+        let step = g.centres_px[1] - g.centres_px[0];
+        assert!(
+            (step - Rotation2::new(25f64.to_radians()) * Vector2::new(20.0, 0.0)).norm() < 1e-9
+        );
+    }
+
+    #[test]
+    fn rectangular_grid_without_markers() {
+        let t = Target {
+            rows: 5,
+            cols: 7,
+            ..target(false)
+        };
+        let mut d: Vec<Dot> = (0..35)
+            .map(|i| Dot {
+                centre_px: Vector2::new(
+                    100.0 + 20.0 * (i % 7) as f64,
+                    80.0 + 20.0 * (i / 7) as f64,
+                ),
+                area_px: 50.0,
+            })
+            .collect();
+        d.reverse();
+        let g = order_grid(&d, &t, &DetectConfig::default()).unwrap();
+        assert_eq!(g.centres_px[0], Vector2::new(100.0, 80.0));
+        assert_eq!(g.centres_px[6], Vector2::new(220.0, 80.0));
+        assert_eq!(g.centres_px[34], Vector2::new(220.0, 160.0));
     }
 
     #[test]

@@ -20,10 +20,11 @@ pub mod target;
 
 use std::path::{Path, PathBuf};
 
+use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::{Vector2, Vector3};
 
 use crate::error::{Error, Result};
-use crate::io::Frame;
+use crate::io::{Frame, FrameStack};
 
 pub use bundle::{BundleConfig, BundleState};
 pub use camera::{CalibrationFile, Camera, Pose, StereoExtrinsics};
@@ -56,6 +57,11 @@ pub struct CalibrationConfig {
     pub singular_eigenvalue: f64,
     /// Warn when σ(f)/f exceeds this.
     pub max_focal_rel_std: f64,
+    /// Warn when a free distortion term's one-sigma effect at the image corner exceeds
+    /// this, pixels.
+    pub max_distortion_std_px: f64,
+    /// Show an indicatif progress bar (detection per view, then the adjustment stages).
+    pub show_progress: bool,
 }
 
 impl Default for CalibrationConfig {
@@ -71,6 +77,8 @@ impl Default for CalibrationConfig {
             recommended_views: 6,
             singular_eigenvalue: 1e-7,
             max_focal_rel_std: 2e-3,
+            max_distortion_std_px: 0.1,
+            show_progress: false,
         }
     }
 }
@@ -110,9 +118,19 @@ pub struct ViewPoints {
 
 /// Detect the grid in every frame of every view.
 pub fn detect_views(views: &[ViewImages], target: &Target, cfg: &DetectConfig) -> Vec<ViewPoints> {
+    detect_views_with_progress(views, target, cfg, &ProgressBar::hidden())
+}
+
+fn detect_views_with_progress(
+    views: &[ViewImages],
+    target: &Target,
+    cfg: &DetectConfig,
+    pb: &ProgressBar,
+) -> Vec<ViewPoints> {
     use rayon::prelude::*;
     views
         .par_iter()
+        .inspect(|_| pb.inc(1))
         .map(|v| ViewPoints {
             name: v.name.clone(),
             points: v
@@ -162,7 +180,9 @@ pub fn calibrate(
         }
         sizes.push(size.ok_or_else(|| Error::invalid("calibration", "no views"))?);
     }
-    let pts = detect_views(views, target, &cfg.detect);
+    let pb = progress_bar(cfg.show_progress, views.len() as u64, "detecting dots");
+    let pts = detect_views_with_progress(views, target, &cfg.detect, &pb);
+    pb.finish_and_clear();
     calibrate_points(&pts, &sizes, target, cfg)
 }
 
@@ -222,7 +242,12 @@ pub fn calibrate_points(
             ),
         ));
     }
+    if nc == 2 {
+        check_handedness(&names, &raw, target)?;
+    }
     let tpts = target.points();
+    let stages = nc as u64 + 1 + cfg.bias_iterations as u64;
+    let pb = progress_bar(cfg.show_progress, stages, "bundle adjustment");
     // Per camera: Zhang, then a single-camera adjustment.
     let mut mono = Vec::with_capacity(nc);
     for c in 0..nc {
@@ -242,6 +267,7 @@ pub fn calibrate_points(
         };
         let rep = bundle::adjust(&tpts, &obs, &st, &cfg.bundle)?;
         mono.push(rep.state);
+        pb.inc(1);
     }
     let mut state = if nc == 2 {
         let s = stereo::initial_stereo(&mono[0].poses, &mono[1].poses)?;
@@ -255,12 +281,61 @@ pub fn calibrate_points(
     };
     let mut report = bundle::adjust(&tpts, &raw, &state, &cfg.bundle)?;
     state = report.state.clone();
+    pb.inc(1);
     for _ in 0..cfg.bias_iterations {
         let corrected = correct_bias(&raw, &state, target)?;
         report = bundle::adjust(&tpts, &corrected, &state, &cfg.bundle)?;
         state = report.state.clone();
+        pb.inc(1);
     }
-    Ok(build_file(&names, skipped, &report, target, cfg))
+    pb.finish_and_clear();
+    Ok(build_file(&names, skipped, &report, cfg))
+}
+
+/// Whether the numbered grid appears mirrored (negative handedness) in an image.
+fn is_mirrored(pts: &[Vector2<f64>], target: &Target) -> bool {
+    let (rows, cols) = (target.rows, target.cols);
+    let ucol = pts[cols - 1] - pts[0];
+    let urow = pts[(rows - 1) * cols] - pts[0];
+    ucol.perp(&urow) < 0.0
+}
+
+/// Both cameras must see the grid with the same handedness: a rigid transform cannot map a
+/// direct view onto a mirrored one (one camera behind a mirror is a left-handed camera,
+/// which this model does not represent). Both cameras mirrored is fine.
+fn check_handedness(names: &[String], raw: &bundle::Observations, target: &Target) -> Result<()> {
+    let differ: Vec<&str> = names
+        .iter()
+        .zip(raw)
+        .filter(|(_, v)| is_mirrored(&v[0], target) != is_mirrored(&v[1], target))
+        .map(|(n, _)| n.as_str())
+        .collect();
+    if differ.is_empty() {
+        return Ok(());
+    }
+    Err(Error::invalid(
+        "calibration",
+        format!(
+            "cam1 sees the grid mirrored relative to cam0 in {} of {} views (e.g. {}): one camera \
+             looks through a mirror; flip that camera's images left-right before calibrating (a \
+             left-handed camera is not supported), or view the target through the mirror in both",
+            differ.len(),
+            names.len(),
+            differ[0]
+        ),
+    ))
+}
+
+fn progress_bar(show: bool, len: u64, msg: &'static str) -> ProgressBar {
+    if !show {
+        return ProgressBar::hidden();
+    }
+    let pb = ProgressBar::new(len);
+    if let Ok(style) = ProgressStyle::with_template("{msg:>18} [{bar:30}] {pos}/{len} {elapsed}") {
+        pb.set_style(style.progress_chars("=> "));
+    }
+    pb.set_message(msg);
+    pb
 }
 
 /// Subtract each dot's centroid bias (Heikkilä 2000) predicted by the current estimate.
@@ -303,7 +378,6 @@ fn build_file(
     names: &[String],
     skipped: Vec<String>,
     rep: &bundle::BundleReport,
-    target: &Target,
     cfg: &CalibrationConfig,
 ) -> CalibrationFile {
     let st = &rep.state;
@@ -316,6 +390,8 @@ fn build_file(
             .map(|r| (r.iter().map(|e| e.norm_squared()).sum::<f64>() / r.len() as f64).sqrt())
             .collect();
         let rv = st.poses[v].rvec();
+        let o = nc * bundle::CAMERA_PARAMS + 6 * v;
+        let po = &rep.std_full[o..o + 6];
         let t = st.poses[v].translation;
         views.push(ViewReport {
             file: name.clone(),
@@ -326,6 +402,8 @@ fn build_file(
                 .collect(),
             rvec_rad: [rv.x, rv.y, rv.z],
             tvec_m: [t.x, t.y, t.z],
+            rvec_std_rad: [po[0], po[1], po[2]],
+            tvec_std_m: [po[3], po[4], po[5]],
         });
     }
     let s = &rep.std_full;
@@ -392,7 +470,28 @@ fn build_file(
             ));
         }
     }
-    let _ = target;
+    // A free distortion term whose one-sigma effect at the image corner is large is not
+    // determined by the views (typically k2/k3 of a narrow-field camera).
+    const TERMS: [&str; 5] = ["k1", "k2", "p1", "p2", "k3"];
+    for (c, (cam, sd)) in st.cameras.iter().zip(&cams_std).enumerate() {
+        let (w, h) = (cam.width as f64 - 1.0, cam.height as f64 - 1.0);
+        let corner_px = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)]
+            .iter()
+            .map(|&(x, y)| ((x - cam.cx) / cam.fx).hypot((y - cam.cy) / cam.fy))
+            .fold(0.0, f64::max);
+        let r = corner_px;
+        let effect = [r.powi(3), r.powi(5), 3.0 * r * r, 3.0 * r * r, r.powi(7)];
+        for k in 0..5 {
+            let sigma_px = sd.dist[k] * effect[k] * cam.fx;
+            if cfg.bundle.free_distortion[k] && sigma_px > cfg.max_distortion_std_px {
+                warnings.push(format!(
+                    "weak geometry: cam{c} {} is poorly determined ({:.3e} ± {:.1e}, ±{:.3} px at the \
+                     image corner); consider fixing it (--free-dist without {})",
+                    TERMS[k], cam.dist[k], sd.dist[k], sigma_px, TERMS[k]
+                ));
+            }
+        }
+    }
     CalibrationFile {
         cameras: st.cameras.clone(),
         stereo: st.stereo.as_ref().map(StereoExtrinsics::from_pose),
@@ -409,99 +508,38 @@ fn build_file(
     }
 }
 
-/// Sorted `*.tif`/`*.tiff` files of a folder.
-fn list_tiffs(dir: &Path) -> Result<Vec<PathBuf>> {
-    let rd = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
-    let mut out = Vec::new();
-    for e in rd {
-        let p = e.map_err(|e| Error::io(dir, e))?.path();
-        let ext = p
-            .extension()
-            .and_then(|s| s.to_str())
-            .map(|s| s.to_ascii_lowercase());
-        if matches!(ext.as_deref(), Some("tif") | Some("tiff")) {
-            out.push(p);
-        }
-    }
-    out.sort();
-    Ok(out)
-}
-
-/// Read one grayscale TIFF (first page) as a frame.
-fn read_tiff(path: &Path) -> Result<Frame> {
-    let img =
-        image::open(path).map_err(|e| Error::format(path, format!("cannot read image: {e}")))?;
-    let (bit_depth, data): (u8, Vec<f32>) = match img {
-        image::DynamicImage::ImageLuma8(b) => {
-            (8, b.into_raw().into_iter().map(f32::from).collect())
-        }
-        image::DynamicImage::ImageLuma16(b) => {
-            (16, b.into_raw().into_iter().map(f32::from).collect())
-        }
-        other => {
-            let g = other.to_luma16();
-            (16, g.into_raw().into_iter().map(f32::from).collect())
-        }
-    };
-    let (w, h) = match image::image_dimensions(path) {
-        Ok(d) => (d.0 as usize, d.1 as usize),
-        Err(e) => return Err(Error::format(path, format!("cannot read image size: {e}"))),
-    };
-    Ok(Frame {
-        width: w,
-        height: h,
-        bit_depth,
-        data,
-    })
-}
-
-/// Read `DIR/cam0/*.tif` (and `DIR/cam1/*.tif` for two cameras), paired by sorted file name.
+/// Read `DIR/cam0/*.tif` (and `DIR/cam1/*.tif` for two cameras), paired by sorted (natural
+/// order) file name, through [`crate::io::FrameStack`], which checks that every image of a
+/// camera is readable, grayscale and of the same size, naming the offending file.
 pub fn read_views(dir: &Path, cameras: usize) -> Result<Vec<ViewImages>> {
-    let lists: Vec<Vec<PathBuf>> = (0..cameras)
-        .map(|c| list_tiffs(&dir.join(format!("cam{c}"))))
+    let stacks: Vec<FrameStack> = (0..cameras)
+        .map(|c| FrameStack::open_folder(dir.join(format!("cam{c}"))))
         .collect::<Result<_>>()?;
-    if lists[0].is_empty() {
-        return Err(Error::format(dir.join("cam0"), "no .tif files"));
-    }
-    for (c, l) in lists.iter().enumerate().skip(1) {
-        if l.len() != lists[0].len() {
+    for (c, st) in stacks.iter().enumerate().skip(1) {
+        if st.len() != stacks[0].len() {
             return Err(Error::format(
                 dir.join(format!("cam{c}")),
                 format!(
                     "{} .tif files but cam0 has {}; views are paired by sorted file name",
-                    l.len(),
-                    lists[0].len()
+                    st.len(),
+                    stacks[0].len()
                 ),
             ));
         }
     }
-    let mut views = Vec::with_capacity(lists[0].len());
-    for i in 0..lists[0].len() {
-        let mut frames = Vec::with_capacity(cameras);
-        for l in &lists {
-            frames.push(read_tiff(&l[i])?);
-        }
-        let name = lists[0][i]
-            .file_name()
+    let mut views = Vec::with_capacity(stacks[0].len());
+    for i in 0..stacks[0].len() {
+        let frames = stacks
+            .iter()
+            .map(|s| s.frame(i))
+            .collect::<Result<Vec<_>>>()?;
+        let name = stacks[0]
+            .paths()
+            .get(i)
+            .and_then(|p| p.file_name())
             .map(|s| s.to_string_lossy().into_owned())
-            .unwrap_or_default();
+            .unwrap_or_else(|| stacks[0].label(i));
         views.push(ViewImages { name, frames });
-    }
-    // Sizes within a camera must agree (checked here to name the file).
-    for (c, list) in lists.iter().enumerate() {
-        let (w, h) = (views[0].frames[c].width, views[0].frames[c].height);
-        for (i, v) in views.iter().enumerate() {
-            let f = &v.frames[c];
-            if (f.width, f.height) != (w, h) {
-                return Err(Error::FrameSizeMismatch {
-                    path: list[i].clone(),
-                    expected_w: w,
-                    expected_h: h,
-                    got_w: f.width,
-                    got_h: f.height,
-                });
-            }
-        }
     }
     Ok(views)
 }

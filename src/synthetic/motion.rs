@@ -473,8 +473,13 @@ impl Motion {
         if z < -8.5 {
             return ([0.0; 3], [0.0; 3]);
         }
-        let cdf = phi_cdf(z);
-        let mut integral = sigma * (z * cdf + phi_pdf(z));
+        // Far behind the front Φ = 1 and φ = 0 to double precision (φ(8.5)/8.5 < 1e-17).
+        let (cdf, mut integral) = if z > 8.5 {
+            (1.0, sigma * z)
+        } else {
+            let c = phi_cdf(z);
+            (c, sigma * (z * c + phi_pdf(z)))
+        };
         if let Some(tr) = t_ref {
             let z0 = (tr - tm) / sigma;
             if z0 >= -8.5 {

@@ -181,9 +181,9 @@ pub fn intersect_from(
         let change = (nx - x).abs() + (ny - y).abs();
         x = nx;
         y = ny;
-        // A step of 1e-9 m (1.4e-5 px at 70 µm/px) leaves an error of the step times the
-        // contraction factor (≲ 0.1): ≲ 1e-10 m.
-        if change < 1e-9 {
+        // The fixed point contracts by r ≈ |∇W|·tan(view angle) + |∇U| ≲ 0.05 for these
+        // surfaces, so after a step of 3e-8 m the error is ≲ 1.5e-9 m (2e-5 px at 70 µm/px).
+        if change < 3e-8 {
             return Ok((x, y));
         }
     }
@@ -243,6 +243,33 @@ impl Surface {
             dark: sp.dark_speckles,
             full_scale,
         })
+    }
+
+    /// Grey levels of a cluster of nearby material points (one pixel's subsamples): the
+    /// speckles are gathered once for the cluster, then summed exactly at every point.
+    pub fn irradiance_cluster(&self, pts: &[(f64, f64)], scratch: &mut Vec<u32>, out: &mut [f64]) {
+        let n = pts.len() as f64;
+        let (cx, cy) = pts
+            .iter()
+            .fold((0.0, 0.0), |a, p| (a.0 + p.0 / n, a.1 + p.1 / n));
+        let r = pts
+            .iter()
+            .map(|p| (p.0 - cx).hypot(p.1 - cy))
+            .fold(0.0, f64::max);
+        let u = |x: f64, y: f64| ((x - self.x_min) / self.scale, (y - self.y_min) / self.scale);
+        let (ux, uy) = u(cx, cy);
+        self.pattern
+            .candidates(ux, uy, r / self.scale + 1e-9, scratch);
+        for (o, p) in out.iter_mut().zip(pts) {
+            let (px, py) = u(p.0, p.1);
+            let s = self.pattern.intensity_among(px, py, scratch);
+            let level = if self.dark {
+                self.background - s
+            } else {
+                self.background + s
+            };
+            *o = level.max(0.0) * self.full_scale;
+        }
     }
 
     /// Grey level (before the sensor) at material point `(x, y)`.
@@ -331,11 +358,14 @@ impl CameraRays {
                 // Each ray starts from its neighbour's solution, shifted by the difference of
                 // their crossings of z = 0 (one step usually meets the tolerance).
                 let mut prev: Vec<Option<(f64, f64, f64, f64)>> = vec![None; times.len()];
+                let mut pts = vec![(0.0, 0.0); ns];
+                let mut levels = vec![0.0; ns];
+                let mut scratch = Vec::new();
                 for (px, out) in row.iter_mut().enumerate() {
                     let base = (py * self.width + px) * ns;
                     let mut acc = 0.0;
                     for (it, &t) in times.iter().enumerate() {
-                        for (k, wk) in self.weights.iter().enumerate() {
+                        for (k, p) in pts.iter_mut().enumerate() {
                             let d = &self.dirs[base + k];
                             let s0 = -o.z / d.z;
                             let (qx, qy) = (o.x + s0 * d.x, o.y + s0 * d.y);
@@ -343,10 +373,16 @@ impl CameraRays {
                                 Some((x, y, px0, py0)) => (x + qx - px0, y + qy - py0),
                                 None => (qx, qy),
                             };
-                            let (x, y) = intersect_from(o, d, motion, t, t_ref, guess)?;
-                            prev[it] = Some((x, y, qx, qy));
-                            acc += wk * surface.irradiance(x, y);
+                            *p = intersect_from(o, d, motion, t, t_ref, guess)?;
+                            prev[it] = Some((p.0, p.1, qx, qy));
                         }
+                        surface.irradiance_cluster(&pts, &mut scratch, &mut levels);
+                        acc += self
+                            .weights
+                            .iter()
+                            .zip(&levels)
+                            .map(|(w, l)| w * l)
+                            .sum::<f64>();
                     }
                     *out = acc / nt;
                 }

@@ -156,6 +156,47 @@ impl SpecklePattern {
         })
     }
 
+    /// The speckles that can contribute to [`SpecklePattern::intensity`] anywhere within
+    /// `radius` of `(x, y)` (pattern units), into `out` (cleared first): for evaluating many
+    /// nearby points with [`SpecklePattern::intensity_among`].
+    pub fn candidates(&self, x: f64, y: f64, radius: f64, out: &mut Vec<u32>) {
+        out.clear();
+        let reach = CUTOFF_RADII * self.radius + radius;
+        let reach2 = reach * reach;
+        let lo_x = ((x - reach - self.x0) / self.cell).floor().max(0.0) as usize;
+        let lo_y = ((y - reach - self.y0) / self.cell).floor().max(0.0) as usize;
+        let hi_x = (((x + reach - self.x0) / self.cell).floor().max(0.0) as usize).min(self.nx - 1);
+        let hi_y = (((y + reach - self.y0) / self.cell).floor().max(0.0) as usize).min(self.ny - 1);
+        for by in lo_y..=hi_y {
+            for bx in lo_x..=hi_x {
+                for &k in &self.bins[by * self.nx + bx] {
+                    let s = self.speckles[k as usize];
+                    if (x - s.x).powi(2) + (y - s.y).powi(2) < reach2 {
+                        out.push(k);
+                    }
+                }
+            }
+        }
+    }
+
+    /// [`SpecklePattern::intensity`] at `(x, y)` summing only `candidates` (from
+    /// [`SpecklePattern::candidates`] around a point within its radius of `(x, y)`): the
+    /// same value, since every speckle within the cutoff is among them.
+    #[inline]
+    pub fn intensity_among(&self, x: f64, y: f64, candidates: &[u32]) -> f64 {
+        let inv_r2 = 1.0 / (self.radius * self.radius);
+        let cut2 = (CUTOFF_RADII * self.radius).powi(2);
+        let mut sum = self.background;
+        for &k in candidates {
+            let s = self.speckles[k as usize];
+            let d2 = (x - s.x).powi(2) + (y - s.y).powi(2);
+            if d2 < cut2 {
+                sum += s.amplitude * (-d2 * inv_r2).exp();
+            }
+        }
+        sum
+    }
+
     /// The pattern's value at a point of the reference plane (not pixel-integrated).
     pub fn intensity(&self, x: f64, y: f64) -> f64 {
         let inv_r2 = 1.0 / (self.radius * self.radius);
@@ -353,6 +394,21 @@ pub fn erf(x: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn intensity_among_candidates_equals_intensity() {
+        let p = SpecklePattern::new(60, 40, &SpeckleConfig::default()).unwrap();
+        let mut c = Vec::new();
+        for i in 0..30 {
+            let (x, y) = (1.7 * i as f64, 0.9 * i as f64 + 3.0);
+            p.candidates(x, y, 1.0, &mut c);
+            for (dx, dy) in [(0.0, 0.0), (0.7, -0.7), (-1.0, 0.0)] {
+                let a = p.intensity(x + dx, y + dy);
+                let b = p.intensity_among(x + dx, y + dy, &c);
+                assert!((a - b).abs() <= 1e-12 * a.abs().max(1.0), "{a} vs {b}");
+            }
+        }
+    }
 
     #[test]
     fn erf_matches_tabulated_values() {

@@ -190,26 +190,28 @@ impl SmoothField {
     /// channels`; the rest are left alone).
     #[inline]
     pub fn values(&self, x: f64, y: f64, out: &mut [f64; 3]) {
-        let gx = ((x - self.x0) / self.spacing).clamp(1.0, (self.nx - 3) as f64 - 1e-9);
-        let gy = ((y - self.y0) / self.spacing).clamp(1.0, (self.ny - 3) as f64 - 1e-9);
+        let hi_x = (self.nx - 3) as f64 - 1e-9;
+        let hi_y = (self.ny - 3) as f64 - 1e-9;
+        let gx = ((x - self.x0) / self.spacing).max(1.0).min(hi_x);
+        let gy = ((y - self.y0) / self.spacing).max(1.0).min(hi_y);
         let (ix, iy) = (gx as usize, gy as usize);
         let wx = bspline_weights(gx - ix as f64);
         let wy = bspline_weights(gy - iy as f64);
-        let mut acc = [0.0; 3];
+        let (mut a0, mut a1, mut a2) = (0.0, 0.0, 0.0);
+        let start = (iy - 1) * self.nx + ix - 1;
         for (j, wyj) in wy.iter().enumerate() {
-            let row = (iy + j - 1) * self.nx + ix - 1;
-            let nodes: &[[f64; 3]; 4] = match self.coef[row..row + 4].try_into() {
-                Ok(n) => n,
-                Err(_) => continue,
+            let row = start + j * self.nx;
+            let Some(n) = self.coef.get(row..row + 4) else {
+                continue;
             };
-            for (wxi, node) in wx.iter().zip(nodes) {
-                let w = wyj * wxi;
-                acc[0] += w * node[0];
-                acc[1] += w * node[1];
-                acc[2] += w * node[2];
-            }
+            let r0 = wx[0] * n[0][0] + wx[1] * n[1][0] + wx[2] * n[2][0] + wx[3] * n[3][0];
+            let r1 = wx[0] * n[0][1] + wx[1] * n[1][1] + wx[2] * n[2][1] + wx[3] * n[3][1];
+            let r2 = wx[0] * n[0][2] + wx[1] * n[1][2] + wx[2] * n[2][2] + wx[3] * n[3][2];
+            a0 += wyj * r0;
+            a1 += wyj * r1;
+            a2 += wyj * r2;
         }
-        for (o, a) in out.iter_mut().zip(acc).take(self.channels) {
+        for (o, a) in out.iter_mut().zip([a0, a1, a2]).take(self.channels) {
             *o = a * self.scale;
         }
     }

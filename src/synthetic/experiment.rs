@@ -21,6 +21,7 @@ use std::path::{Path, PathBuf};
 
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::{Matrix3, Vector2, Vector3};
+use rayon::prelude::*;
 use serde::Serialize;
 
 use super::dots::{random_poses, render_views, DotsRenderConfig, PoseSampling};
@@ -513,14 +514,25 @@ pub fn synth_file(scene_path: &Path, out: &Path, opts: &SynthOptions) -> Result<
         let rays = CameraRays::new(rc, cams.supersample)?;
         // Frames before the motion starts anywhere see exactly the reference irradiance.
         let reference = exp.irradiance(&rays, 0)?;
-        for k in 0..nframes {
-            let f = if exp.frame_at_rest(k) {
-                exp.expose_frame(&reference, &rays, c, k)?
-            } else {
-                exp.expose_frame(&exp.irradiance(&rays, k)?, &rays, c, k)?
-            };
-            write_frame_tiff(dir.join(format!("frame_{k:04}.tif")), &f)?;
-            pb.inc(1);
+        // Frames in small batches rendered side by side, so the sensor model and the
+        // noise (serial within a frame) run in parallel too; written in order.
+        let batch = 2 * rayon::current_num_threads().max(1);
+        for first in (0..nframes).step_by(batch) {
+            let ks: Vec<usize> = (first..(first + batch).min(nframes)).collect();
+            let frames: Vec<Frame> = ks
+                .par_iter()
+                .map(|&k| {
+                    if exp.frame_at_rest(k) {
+                        exp.expose_frame(&reference, &rays, c, k)
+                    } else {
+                        exp.expose_frame(&exp.irradiance(&rays, k)?, &rays, c, k)
+                    }
+                })
+                .collect::<Result<Vec<_>>>()?;
+            for (k, f) in ks.iter().zip(&frames) {
+                write_frame_tiff(dir.join(format!("frame_{k:04}.tif")), f)?;
+                pb.inc(1);
+            }
         }
     }
     pb.finish_and_clear();

@@ -23,47 +23,9 @@ use nalgebra::{Matrix3, Rotation3, Vector2, Vector3};
 use rayon::prelude::*;
 
 use super::motion::Motion;
-use super::speckle::{SpeckleConfig, SpecklePattern};
+use super::speckle::{gauss_legendre, SpeckleConfig, SpecklePattern};
 use crate::calibration::camera::{Camera, Pose};
 use crate::error::{Error, Result};
-
-/// Gauss–Legendre nodes and weights on `[−½, ½]` (weights sum to 1), by Newton iteration
-/// on the Legendre polynomial (Golub & Welsch give the same nodes).
-pub fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
-    let mut x = vec![0.0; n];
-    let mut w = vec![0.0; n];
-    for i in 0..n {
-        let mut z = (std::f64::consts::PI * (i as f64 + 0.75) / (n as f64 + 0.5)).cos();
-        let mut dp = 1.0;
-        for _ in 0..100 {
-            let (mut p0, mut p1) = (1.0, z);
-            for k in 2..=n {
-                let p2 = ((2 * k - 1) as f64 * z * p1 - (k - 1) as f64 * p0) / k as f64;
-                p0 = p1;
-                p1 = p2;
-            }
-            let pn = if n == 1 { z } else { p1 };
-            let pm = if n == 1 { 1.0 } else { p0 };
-            dp = n as f64 * (z * pn - pm) / (z * z - 1.0);
-            let dz = pn / dp;
-            z -= dz;
-            if dz.abs() < 1e-15 {
-                break;
-            }
-        }
-        if n == 1 {
-            z = 0.0;
-            dp = 1.0;
-        }
-        x[i] = 0.5 * z;
-        w[i] = if n == 1 {
-            1.0
-        } else {
-            1.0 / ((1.0 - z * z) * dp * dp)
-        };
-    }
-    (x, w)
-}
 
 /// One camera of the rig: its model, its pose from the specimen frame, and whether its
 /// image is mirrored.
@@ -305,7 +267,10 @@ pub struct CameraRays {
 impl CameraRays {
     /// Precompute the rays of `cam` with `n × n` Gauss–Legendre subsamples per pixel.
     pub fn new(cam: &RigCamera, n: usize) -> Result<Self> {
+        // Nodes and weights on [−1, 1] scaled to the pixel [−½, ½] (weights summing to 1).
         let (x, w) = gauss_legendre(n);
+        let x: Vec<f64> = x.iter().map(|v| 0.5 * v).collect();
+        let w: Vec<f64> = w.iter().map(|v| 0.5 * v).collect();
         let (width, height) = (cam.camera.width, cam.camera.height);
         let mut weights = Vec::with_capacity(n * n);
         let mut offsets = Vec::with_capacity(n * n);
@@ -396,21 +361,6 @@ impl CameraRays {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn gauss_legendre_integrates_polynomials_exactly() {
-        for n in 1..=8 {
-            let (x, w) = gauss_legendre(n);
-            assert!((w.iter().sum::<f64>() - 1.0).abs() < 1e-13);
-            // ∫_{−½}^{½} x^{2k} dx = 2 (½)^{2k+1} / (2k+1), exact for 2k ≤ 2n − 1.
-            for k in 0..n {
-                let p = 2 * k;
-                let exact = 2.0 * 0.5f64.powi(p as i32 + 1) / (p as f64 + 1.0);
-                let q: f64 = x.iter().zip(&w).map(|(a, b)| b * a.powi(p as i32)).sum();
-                assert!((q - exact).abs() < 1e-13, "n {n} p {p}: {q} vs {exact}");
-            }
-        }
-    }
 
     #[test]
     fn converging_camera_sees_the_origin_at_its_principal_point() {

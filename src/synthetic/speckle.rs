@@ -312,7 +312,7 @@ pub fn add_noise(frame: &mut Frame, sigma: f64, seed: u64) {
 
 /// Gauss–Legendre nodes and weights on [−1, 1] by Newton iteration on P_n
 /// (Abramowitz & Stegun 25.4.29).
-fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
+pub fn gauss_legendre(n: usize) -> (Vec<f64>, Vec<f64>) {
     let mut nodes = Vec::with_capacity(n);
     let mut weights = Vec::with_capacity(n);
     for i in 0..n {

@@ -10,6 +10,26 @@ fn bin() -> Command {
     Command::cargo_bin("shockdic").expect("binary built")
 }
 
+/// `metrics --json` with the Al-GPC sample's thickness, composite ρ0, C0 and S.
+fn metrics_al_gpc(profile: &str) -> std::process::Output {
+    bin()
+        .args([
+            "metrics",
+            profile,
+            "--thickness",
+            "6.89e-3",
+            "--rho0",
+            "1483.62",
+            "--c0",
+            "2900",
+            "--s",
+            "1.49",
+            "--json",
+        ])
+        .output()
+        .unwrap()
+}
+
 fn write(dir: &Path, name: &str, text: &str) -> PathBuf {
     let p = dir.join(name);
     std::fs::write(&p, text).unwrap();
@@ -98,22 +118,7 @@ fn metrics_json_has_the_fixed_keys_and_right_numbers() {
         "p.csv",
         &profile_csv(&t, &erf_profile(&t, ufs, t10, rise)),
     );
-    let out = bin()
-        .args([
-            "metrics",
-            p.to_str().unwrap(),
-            "--thickness",
-            "6.89e-3",
-            "--rho0",
-            "1483.62",
-            "--c0",
-            "2900",
-            "--s",
-            "1.49",
-            "--json",
-        ])
-        .output()
-        .unwrap();
+    let out = metrics_al_gpc(p.to_str().unwrap());
     assert!(
         out.status.success(),
         "{}",
@@ -309,22 +314,7 @@ fn bad_inputs_exit_2_with_a_clear_message() {
 fn bundled_example_runs() {
     let root = env!("CARGO_MANIFEST_DIR");
     let p = format!("{root}/examples/data/al-gpc-profile.csv");
-    let out = bin()
-        .args([
-            "metrics",
-            &p,
-            "--thickness",
-            "6.89e-3",
-            "--rho0",
-            "1483.62",
-            "--c0",
-            "2900",
-            "--s",
-            "1.49",
-            "--json",
-        ])
-        .output()
-        .unwrap();
+    let out = metrics_al_gpc(&p);
     assert!(out.status.success());
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     // The example was generated (examples/study_profiles.rs) with H = 746 m/s, Δt = 600 ns

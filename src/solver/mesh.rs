@@ -29,6 +29,8 @@ pub struct Node {
     pub vcy: f64,
     /// Lumped mass per unit depth (kg/m).
     pub mass: f64,
+    /// `1 / mass`.
+    pub inv_mass: f64,
 }
 
 /// A zone (quadrilateral element).
@@ -38,6 +40,8 @@ pub struct Zone {
     pub mat: u16,
     /// Mass per unit depth (kg/m), constant.
     pub mass: f64,
+    /// `1 / mass`.
+    pub inv_mass: f64,
     /// Area (m²).
     pub area: f64,
     /// Density (kg/m³).
@@ -56,12 +60,15 @@ pub struct Zone {
     pub sxy: f64,
     /// Equivalent plastic strain.
     pub eps_p: f64,
-    /// Equivalent plastic strain rate of the last step (1/s).
-    pub rate_p: f64,
+    /// Log plastic strain rate of the last plastic step relative to the strength
+    /// model's reference rate, the radial return's warm start
+    /// ([`super::material::strength::ReturnMap::log_rate`]).
+    pub log_rate_p: f64,
+    /// `exp(log_rate_p)`; 0 before the zone's first rate-dependent plastic step (no
+    /// warm start).
+    pub rate_ratio_p: f64,
     /// Longitudinal sound speed (m/s).
     pub c: f64,
-    /// Stable time step of this zone (s).
-    pub dt: f64,
     /// Power dissipated by the hourglass forces (W per unit depth).
     pub hg_power: f64,
     /// Corner forces x (N per unit depth), applied at the next node update.
@@ -254,6 +261,7 @@ impl Mesh {
                 z.rho = rho0[mat as usize];
                 z.area = area;
                 z.mass = z.rho * area;
+                z.inv_mass = 1.0 / z.mass;
             }
         }
         // Lumped nodal masses: a quarter of each adjacent zone.
@@ -265,7 +273,9 @@ impl Mesh {
                         mass += 0.25 * m.zones[jz * nx + iz].mass;
                     }
                 }
-                m.nodes[r * ncols + i].mass = mass;
+                let n = &mut m.nodes[r * ncols + i];
+                n.mass = mass;
+                n.inv_mass = 1.0 / mass;
             }
         }
         m

@@ -19,6 +19,7 @@
 //! node gathers its force from the zones in a fixed order, so results are bitwise equal.
 
 pub mod boundary;
+pub mod lanes;
 pub mod material;
 pub mod mesh;
 pub mod microstructure;
@@ -173,12 +174,12 @@ pub struct SimulationResult {
 
 fn zone_material(m: &Material, strength: bool) -> ZoneMaterial {
     let on = strength && !matches!(m.strength, StrengthModel::None);
-    ZoneMaterial {
-        eos: m.eos,
-        g: if on { m.shear_modulus_pa } else { 0.0 },
-        strength: if on { m.strength } else { StrengthModel::None },
-        p_min: -m.spall_pa,
-    }
+    ZoneMaterial::new(
+        m.eos,
+        if on { m.shear_modulus_pa } else { 0.0 },
+        if on { m.strength } else { StrengthModel::None },
+        -m.spall_pa,
+    )
 }
 
 struct Energies {
@@ -323,8 +324,9 @@ fn run(
 
     let v0 = scene.impact.velocity_mps;
     let mut mesh = Mesh::new(nx, nyf, nyt, cell, periodic, 0, &target_mat, &rho0, v0);
+    let mut rate0 = 0.0f64;
     for z in mesh.zones.iter_mut() {
-        step::init_zone(z, &zmats[z.mat as usize], &ph, cell);
+        rate0 = rate0.max(step::init_zone(z, &zmats[z.mat as usize], &ph, cell));
     }
     let l = mesh.layout;
     let end_time = scene.end_time_s(mats[1].eos.c0_mps);
@@ -380,16 +382,12 @@ fn run(
         ProgressBar::hidden()
     };
 
-    let min_rows = (4096 / nx).max(1);
+    let min_rows = (256 / nx).max(1);
     let mut t = 0.0f64;
     let mut failure: Option<Error> = None;
     let mut k_out = 0usize;
     let mut k_snap = 0usize;
-    let mut dt_cfl = mesh
-        .zones
-        .iter()
-        .map(|z| z.dt)
-        .fold(f64::INFINITY, f64::min);
+    let mut dt_cfl = ph.cfl / rate0;
     let mut s = Steps {
         prev: 0.0,
         next: 0.0,
@@ -483,28 +481,15 @@ fn run(
                 .par_chunks_mut(nx)
                 .with_min_len(min_rows)
                 .enumerate()
-                .map(
-                    |(jz, row)| -> std::result::Result<f64, (usize, usize, step::ZoneFailure)> {
-                        let r = l.top_row(jz);
-                        let top = &nodes[r * ncols..(r + 1) * ncols];
-                        let bot = &nodes[(r + 1) * ncols..(r + 2) * ncols];
-                        let mut dtmin = f64::INFINITY;
-                        for (i, z) in row.iter_mut().enumerate() {
-                            let c = [&top[i], &top[i + 1], &bot[i + 1], &bot[i]];
-                            let xs = [c[0].x, c[1].x, c[2].x, c[3].x];
-                            let ys = [c[0].y, c[1].y, c[2].y, c[3].y];
-                            let vx = [c[0].vx, c[1].vx, c[2].vx, c[3].vx];
-                            let vy = [c[0].vy, c[1].vy, c[2].vy, c[3].vy];
-                            step::update_zone(z, xs, ys, vx, vy, dt, &zm[z.mat as usize], &ph)
-                                .map_err(|f| (i, jz, f))?;
-                            dtmin = dtmin.min(z.dt);
-                        }
-                        Ok(dtmin)
-                    },
-                )
-                .try_reduce(|| f64::INFINITY, |a, b| Ok(a.min(b)));
+                .map(|(jz, row)| {
+                    let r = l.top_row(jz);
+                    let top = &nodes[r * ncols..(r + 1) * ncols];
+                    let bot = &nodes[(r + 1) * ncols..(r + 2) * ncols];
+                    step::update_row(row, top, bot, dt, zm, &ph).map_err(|(i, f)| (i, jz, f))
+                })
+                .try_reduce(|| 0.0, |a, b| Ok(a.max(b)));
             match res {
-                Ok(d) => dt_cfl = d,
+                Ok(r) => dt_cfl = ph.cfl / r,
                 Err((i, jz, f)) => {
                     let mat = &mats[mesh.zones[jz * nx + i].mat as usize].name;
                     let (part, row) = if jz < nyf {

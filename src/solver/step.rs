@@ -31,10 +31,13 @@
 //! - Time step: `dt = cfl · l_min / (β + sqrt(β² + c²))`, `β = Cl c + 2 Cq² l |d|`,
 //!   `l_min = A / longest diagonal`, `c² = c_bulk² + 4G/3ρ` (Wilkins 1964).
 
-use super::material::{MieGruneisen, StrengthModel};
+use super::lanes::{Mask, LANES, V};
+use super::material::strength::WarmStart;
+use super::material::{EosKernel, MieGruneisen, StrengthModel};
 use super::mesh::{Layout, Node, Zone};
 
-/// Per-material data used by the zone kernel.
+/// Per-material data used by the zone kernel; build it with [`ZoneMaterial::new`], which
+/// precomputes the derived constants.
 #[derive(Debug, Clone, Copy)]
 pub struct ZoneMaterial {
     /// Equation of state.
@@ -45,6 +48,29 @@ pub struct ZoneMaterial {
     pub strength: StrengthModel,
     /// Minimum pressure (Pa, negative).
     pub p_min: f64,
+    /// `eos` with its constants precomputed.
+    pub eos_kernel: EosKernel,
+    /// `4G/3` (Pa).
+    pub g4_3: f64,
+    /// Square of the lowest flow stress the model can give: a trial stress below it is
+    /// elastic, decided without a square root.
+    pub elastic_limit_sq: f64,
+}
+
+impl ZoneMaterial {
+    /// Kernel data of a material.
+    pub fn new(eos: MieGruneisen, g: f64, strength: StrengthModel, p_min: f64) -> Self {
+        let floor = strength.lowest_flow_stress_pa();
+        ZoneMaterial {
+            eos,
+            g,
+            strength,
+            p_min,
+            eos_kernel: eos.kernel(),
+            g4_3: 4.0 / 3.0 * g,
+            elastic_limit_sq: floor * floor,
+        }
+    }
 }
 
 /// Global numerical coefficients.
@@ -69,6 +95,8 @@ pub enum ZoneFailure {
     NotFinite,
     /// Compression beyond the range of the EOS.
     EosRange,
+    /// The radial return's Newton iteration did not converge.
+    NotConverged,
 }
 
 impl ZoneFailure {
@@ -78,12 +106,14 @@ impl ZoneFailure {
             ZoneFailure::Inverted => "zone inverted (non-positive area or tangled corners)",
             ZoneFailure::NotFinite => "a non-finite value (NaN or infinity) appeared",
             ZoneFailure::EosRange => "compression beyond the Mie-Grüneisen range (η ≥ 0.95/S)",
+            ZoneFailure::NotConverged => "the strength model's radial return did not converge",
         }
     }
 }
 
-#[inline]
-fn bmatrix(x: &[f64; 4], y: &[f64; 4]) -> ([f64; 4], [f64; 4], f64) {
+/// Single-point gradient operator of a quadrilateral, lane-wise: `(b_x, b_y, A)`.
+#[inline(always)]
+fn bmatrix(x: &[V; 4], y: &[V; 4]) -> ([V; 4], [V; 4], V) {
     let bx = [
         0.5 * (y[1] - y[3]),
         0.5 * (y[2] - y[0]),
@@ -102,60 +132,112 @@ fn bmatrix(x: &[f64; 4], y: &[f64; 4]) -> ([f64; 4], [f64; 4], f64) {
 
 /// A quadrilateral is accepted while it is simple: at most one re-entrant corner (a
 /// non-convex but untangled zone still has a positive single-point area); two or more
-/// negative corner cross products mean a bow-tie (tangled) zone.
-#[inline]
-fn corners_untangled(x: &[f64; 4], y: &[f64; 4]) -> bool {
-    let mut bad = 0;
+/// negative corner cross products mean a bow-tie (tangled) zone. Lane-wise.
+#[inline(always)]
+fn tangled(x: &[V; 4], y: &[V; 4]) -> Mask {
+    let mut bad = V::splat(0.0);
     for a in 0..4 {
         let n = (a + 1) % 4;
         let p = (a + 3) % 4;
         let cross = (x[n] - x[a]) * (y[p] - y[a]) - (y[n] - y[a]) * (x[p] - x[a]);
-        if cross <= 0.0 {
-            bad += 1;
-        }
+        bad = bad + V::select(cross.le(V::splat(0.0)), V::splat(1.0), V::splat(0.0));
     }
-    bad <= 1
+    bad.gt(V::splat(1.0))
 }
 
-/// Sound speed and stable time step of a zone in its current state.
+/// Longitudinal sound speed `c` (with `c² = c_b² + 4G/3ρ`, `v = 1/ρ`) and the zone's
+/// signal rate `(β + sqrt(β² + c²)) / l_min` (1/s): the zone's stable step is
+/// `cfl / rate` (Wilkins 1964), kept as a rate so the kernel needs no division for it.
 #[inline]
-pub fn sound_and_dt(z: &mut Zone, m: &ZoneMaterial, ph: &Physics, lmin: f64, l: f64, d: f64) {
-    let cb2 = m.eos.bulk_sound_speed_sq(z.rho, z.e, z.p);
-    set_sound_and_dt(z, cb2, m, ph, lmin, l, d);
-}
-
-/// Sound speed and stable time step from the bulk sound speed squared `cb2`.
-#[inline]
-fn set_sound_and_dt(
-    z: &mut Zone,
+fn sound_and_rate(
     cb2: f64,
     m: &ZoneMaterial,
     ph: &Physics,
-    lmin: f64,
+    v: f64,
+    inv_lmin: f64,
     l: f64,
     d: f64,
-) {
-    let c2 = cb2 + 4.0 / 3.0 * m.g / z.rho;
+) -> (f64, f64) {
+    let c2 = cb2 + m.g4_3 * v;
     let c = c2.sqrt();
-    z.c = c;
     let beta = ph.cl * c
         + if d < 0.0 {
             2.0 * ph.cq * ph.cq * l * (-d)
         } else {
             0.0
         };
-    z.dt = ph.cfl * lmin / (beta + (beta * beta + c2).sqrt());
+    (c, (beta + (beta * beta + c2).sqrt()) * inv_lmin)
 }
 
-/// Initialise sound speed and time step of a zone at rest of side `cell_m`.
-pub fn init_zone(z: &mut Zone, m: &ZoneMaterial, ph: &Physics, cell_m: f64) {
-    sound_and_dt(z, m, ph, cell_m / std::f64::consts::SQRT_2, cell_m, 0.0);
+/// Initialise the sound speed of a zone at rest of side `cell_m`; returns its signal
+/// rate (the stable step is `cfl / rate`).
+pub fn init_zone(z: &mut Zone, m: &ZoneMaterial, ph: &Physics, cell_m: f64) -> f64 {
+    let cb2 = m.eos.bulk_sound_speed_sq(z.rho, z.e, z.p);
+    let (c, rate) = sound_and_rate(
+        cb2,
+        m,
+        ph,
+        1.0 / z.rho,
+        std::f64::consts::SQRT_2 / cell_m,
+        cell_m,
+        0.0,
+    );
+    z.c = c;
+    rate
+}
+
+/// Corner data of up to [`LANES`] zones: positions at `n+1` and velocities at `n+½` of
+/// corners 0–3 (counter-clockwise, see [`super::mesh`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Corners {
+    /// x of each corner (m).
+    pub x: [V; 4],
+    /// y of each corner (m).
+    pub y: [V; 4],
+    /// Velocity x of each corner (m/s).
+    pub vx: [V; 4],
+    /// Velocity y of each corner (m/s).
+    pub vy: [V; 4],
+}
+
+impl Corners {
+    /// The corners of zones `i0 .. i0 + n` of a row between node rows `top` and `bot`;
+    /// lanes past `n` repeat the last zone.
+    #[inline]
+    pub fn of_row(top: &[Node], bot: &[Node], i0: usize, n: usize) -> Corners {
+        let node = |k: usize, a: usize| {
+            let i = i0 + k.min(n - 1);
+            match a {
+                0 => &top[i],
+                1 => &top[i + 1],
+                2 => &bot[i + 1],
+                _ => &bot[i],
+            }
+        };
+        Corners {
+            x: std::array::from_fn(|a| V::from_fn(|k| node(k, a).x)),
+            y: std::array::from_fn(|a| V::from_fn(|k| node(k, a).y)),
+            vx: std::array::from_fn(|a| V::from_fn(|k| node(k, a).vx)),
+            vy: std::array::from_fn(|a| V::from_fn(|k| node(k, a).vy)),
+        }
+    }
+
+    /// One zone's corners in every lane.
+    pub fn splat(x: [f64; 4], y: [f64; 4], vx: [f64; 4], vy: [f64; 4]) -> Corners {
+        Corners {
+            x: x.map(V::splat),
+            y: y.map(V::splat),
+            vx: vx.map(V::splat),
+            vy: vy.map(V::splat),
+        }
+    }
 }
 
 /// Advance one zone from `n` to `n+1` given its corner positions at `n+1` and
 /// velocities at `n+½`, then compute its corner forces for the next node update.
-#[inline]
-#[allow(clippy::too_many_arguments, clippy::needless_range_loop)]
+/// Returns the zone's signal rate at the new state: its stable step is `cfl / rate`.
+/// (The one-zone form of [`update_zones`].)
+#[allow(clippy::too_many_arguments)]
 pub fn update_zone(
     z: &mut Zone,
     xn: [f64; 4],
@@ -165,149 +247,286 @@ pub fn update_zone(
     dt: f64,
     m: &ZoneMaterial,
     ph: &Physics,
-) -> Result<(), ZoneFailure> {
+) -> Result<f64, ZoneFailure> {
+    let mat = z.mat;
+    z.mat = 0;
+    let r = update_zones(
+        std::slice::from_mut(z),
+        &Corners::splat(xn, yn, vx, vy),
+        dt,
+        std::slice::from_ref(m),
+        ph,
+    );
+    z.mat = mat;
+    r.map(|rate| rate.0[0]).map_err(|(_, f)| f)
+}
+
+/// Advance up to [`LANES`] zones (`zones`, with corner data `c`, lane `k` = zone `k`)
+/// from `n` to `n+1` and compute their corner forces; returns the signal rates (each
+/// zone's stable step is `cfl / rate`), or the first failing zone and why. On failure
+/// no zone is modified.
+///
+/// Per zone: strain rate and spin from the mid-step geometry, artificial viscosity,
+/// Jaumann update of the deviatoric stress with the radial return, energy and
+/// pressure solved together, sound speed and signal rate, then stress and hourglass
+/// corner forces (see the module docs). The lanes run branch-free (selects for the
+/// compression-only viscosity, the EOS's tension branch and the pressure cutoff); only
+/// the radial return of plastically loaded zones runs lane by lane. Written for few
+/// long-latency operations: the inverse mass is stored, density and specific volume
+/// come from the area by multiplication, the EOS costs one division, the elastic test
+/// compares squares, and the time-step limit is a rate.
+#[inline]
+#[allow(clippy::needless_range_loop)]
+pub fn update_zones(
+    zones: &mut [Zone],
+    c: &Corners,
+    dt: f64,
+    mats: &[ZoneMaterial],
+    ph: &Physics,
+) -> Result<V, (usize, ZoneFailure)> {
+    let n = zones.len().min(LANES);
+    debug_assert!(n >= 1);
+    let zero = V::splat(0.0);
+    // Lane k reads zone min(k, n − 1).
+    let zs: [&Zone; LANES] = std::array::from_fn(|k| &zones[k.min(n - 1)]);
+    let mk: [&ZoneMaterial; LANES] = std::array::from_fn(|k| &mats[zs[k].mat as usize]);
+    let zv = |f: fn(&Zone) -> f64| V::from_fn(|k| f(zs[k]));
+    let mv = |f: fn(&ZoneMaterial) -> f64| V::from_fn(|k| f(mk[k]));
+
     // Mid-step geometry and velocity gradient.
-    let mut xm = [0.0; 4];
-    let mut ym = [0.0; 4];
-    for a in 0..4 {
-        xm[a] = xn[a] - 0.5 * dt * vx[a];
-        ym[a] = yn[a] - 0.5 * dt * vy[a];
-    }
+    let half_dt = 0.5 * dt;
+    let xm: [V; 4] = std::array::from_fn(|a| c.x[a] - half_dt * c.vx[a]);
+    let ym: [V; 4] = std::array::from_fn(|a| c.y[a] - half_dt * c.vy[a]);
     let (bxm, bym, am) = bmatrix(&xm, &ym);
-    if am.is_nan() || am <= 0.0 {
-        return Err(if am.is_finite() {
-            ZoneFailure::Inverted
-        } else {
-            ZoneFailure::NotFinite
-        });
-    }
     let inv = 1.0 / am;
-    let mut l = [0.0; 4]; // dvx/dx, dvx/dy, dvy/dx, dvy/dy
+    let (mut l0, mut l1, mut l2, mut l3) = (zero, zero, zero, zero);
     for a in 0..4 {
-        l[0] += vx[a] * bxm[a];
-        l[1] += vx[a] * bym[a];
-        l[2] += vy[a] * bxm[a];
-        l[3] += vy[a] * bym[a];
+        l0 = l0 + c.vx[a] * bxm[a];
+        l1 = l1 + c.vx[a] * bym[a];
+        l2 = l2 + c.vy[a] * bxm[a];
+        l3 = l3 + c.vy[a] * bym[a];
     }
-    let (dxx, dyy) = (l[0] * inv, l[3] * inv);
-    let dxy = 0.5 * (l[1] + l[2]) * inv;
-    let w = 0.5 * (l[1] - l[2]) * inv;
+    let (dxx, dyy) = (l0 * inv, l3 * inv);
+    let dxy = 0.5 * (l1 + l2) * inv;
+    let w = 0.5 * (l1 - l2) * inv;
     let d = dxx + dyy;
+    let dneg = d.min(zero); // compression part of the divergence
 
     // New geometry.
-    let (bx, by, an) = bmatrix(&xn, &yn);
-    if an.is_nan() || an <= 0.0 || !corners_untangled(&xn, &yn) {
-        return Err(if an.is_finite() {
-            ZoneFailure::Inverted
-        } else {
-            ZoneFailure::NotFinite
-        });
-    }
-    let inv_mass = 1.0 / z.mass;
+    let (bx, by, an) = bmatrix(&c.x, &c.y);
+    let tangle = tangled(&c.x, &c.y);
+    let mass = zv(|z| z.mass);
+    let inv_mass = zv(|z| z.inv_mass);
     let ia = 1.0 / an;
-    let rho_new = z.mass * ia;
-    let rho_mid = z.mass * inv;
-    let lm = am.sqrt();
-    let ln_ = an.sqrt();
+    let rho_new = mass * ia;
+    let v_new = an * inv_mass;
 
-    // Artificial viscosity at n+½.
-    let q = if d < 0.0 {
-        rho_mid * (ph.cq * ph.cq * lm * lm * d * d + ph.cl * lm * z.c * (-d))
-    } else {
-        0.0
-    };
+    // Artificial viscosity at n+½ (ρ and l² = A of the mid-step zone).
+    let c_old = zv(|z| z.c);
+    let q = mass * inv * (ph.cq * ph.cq * am * dneg * dneg - ph.cl * am.sqrt() * c_old * dneg);
 
-    // Deviatoric stress.
-    let (sxx0, syy0, sxy0) = (z.sxx, z.syy, z.sxy);
-    let (mut sxx, mut syy, mut sxy) = (sxx0, syy0, sxy0);
-    if m.g > 0.0 {
-        let dm = d / 3.0;
-        let (dpx, dpy) = (dxx - dm, dyy - dm);
-        let g2 = 2.0 * m.g * dt;
-        sxx = sxx0 + g2 * dpx + 2.0 * w * sxy0 * dt;
-        syy = syy0 + g2 * dpy - 2.0 * w * sxy0 * dt;
-        sxy = sxy0 + g2 * dxy + w * (syy0 - sxx0) * dt;
-        let szz = -(sxx + syy);
-        let j2 = 1.5 * (sxx * sxx + syy * syy + szz * szz + 2.0 * sxy * sxy);
-        let seq = j2.sqrt();
-        let dep = m
+    // Deviatoric stress: Jaumann trial, then the radial return lane by lane.
+    let g = mv(|m| m.g);
+    let (sxx0, syy0, sxy0) = (zv(|z| z.sxx), zv(|z| z.syy), zv(|z| z.sxy));
+    let dm = d * (1.0 / 3.0);
+    let g2 = 2.0 * g * dt;
+    let mut sxx = sxx0 + g2 * (dxx - dm) + 2.0 * w * sxy0 * dt;
+    let mut syy = syy0 + g2 * (dyy - dm) - 2.0 * w * sxy0 * dt;
+    let mut sxy = sxy0 + g2 * dxy + w * (syy0 - sxx0) * dt;
+    let szz = -(sxx + syy);
+    let j2 = 1.5 * (sxx * sxx + syy * syy + szz * szz + 2.0 * sxy * sxy);
+    let has_g = g.gt(zero);
+    let plastic = j2.gt(mv(|m| m.elastic_limit_sq));
+    let mut eps_p = zv(|z| z.eps_p);
+    let mut log_rate = zv(|z| z.log_rate_p);
+    let mut rate_ratio = zv(|z| z.rate_ratio_p);
+    let mut factor = V::splat(1.0);
+    let mut not_converged: Mask = [false; LANES];
+    for k in 0..n {
+        if !(has_g[k] && plastic[k]) {
+            continue;
+        }
+        let seq = j2.0[k].sqrt();
+        let warm = WarmStart {
+            log_rate: log_rate.0[k],
+            rate_ratio: rate_ratio.0[k],
+        };
+        match mk[k]
             .strength
-            .return_map_from(seq, z.eps_p, m.g, dt, z.rate_p * dt);
-        z.rate_p = dep / dt;
-        if dep > 0.0 {
-            let f = ((seq - 3.0 * m.g * dep) / seq).max(0.0);
-            sxx *= f;
-            syy *= f;
-            sxy *= f;
-            z.eps_p += dep;
+            .return_map_from(seq, eps_p.0[k], g.0[k], dt, warm)
+        {
+            None => not_converged[k] = true,
+            Some(rm) => {
+                if rm.rate_ratio > 0.0 {
+                    // Keep the last rate-dependent solution as the warm start.
+                    log_rate.0[k] = rm.log_rate;
+                    rate_ratio.0[k] = rm.rate_ratio;
+                }
+                if rm.dep > 0.0 {
+                    factor.0[k] = ((seq - 3.0 * g.0[k] * rm.dep) / seq).max(0.0);
+                    eps_p.0[k] += rm.dep;
+                }
+            }
         }
     }
+    sxx = V::select(has_g, sxx * factor, sxx0);
+    syy = V::select(has_g, syy * factor, syy0);
+    sxy = V::select(has_g, sxy * factor, sxy0);
     let de_dev = dt
         * am
         * inv_mass
         * (0.5 * (sxx + sxx0) * dxx + 0.5 * (syy + syy0) * dyy + (sxy + sxy0) * dxy);
-    let de_hg = z.hg_power * dt * inv_mass;
+    let de_hg = zv(|z| z.hg_power) * dt * inv_mass;
 
-    // Energy and pressure (exact for p linear in e); specific volume is area / mass.
-    let dv = (an - z.area) * inv_mass;
-    let (pa, pb, dpa, dpb) = m
-        .eos
-        .linear_in_e_with_slopes(rho_new)
-        .ok_or(ZoneFailure::EosRange)?;
-    let e0 = z.e + de_dev + de_hg;
-    let mut e = (e0 - (0.5 * (z.p + pa) + q) * dv) / (1.0 + 0.5 * pb * dv);
-    let mut p = pa + pb * e;
-    if p < m.p_min {
-        p = m.p_min;
-        e = e0 - (0.5 * (z.p + p) + q) * dv;
-    }
-    if !(e.is_finite() && p.is_finite() && sxx.is_finite() && syy.is_finite() && sxy.is_finite()) {
-        return Err(ZoneFailure::NotFinite);
-    }
-    z.area = an;
-    z.rho = rho_new;
-    z.e = e;
-    z.p = p;
-    z.q = q;
-    z.sxx = sxx;
-    z.syy = syy;
-    z.sxy = sxy;
+    // Energy and pressure, exact for p = A(ρ) + B(ρ) e (Mie-Grüneisen, see
+    // `EosKernel::linear_in_e_with_slopes`, here branch-free: η⁺ = max(η, 0)).
+    let dv = (an - zv(|z| z.area)) * inv_mass;
+    let (r0, k0, s) = (
+        mv(|m| m.eos_kernel.r0),
+        mv(|m| m.eos_kernel.k0),
+        mv(|m| m.eos_kernel.s),
+    );
+    let (b, half_inv_r0) = (mv(|m| m.eos_kernel.b), mv(|m| m.eos_kernel.half_inv_r0));
+    let eta = 1.0 - r0 * v_new;
+    let eta_c = eta.max(zero);
+    let id = 1.0 / (1.0 - s * eta_c);
+    let id2 = id * id;
+    let p_h = k0 * eta * id2;
+    let dp_h = k0 * (1.0 + s * eta_c) * id2 * id;
+    let eh = p_h * eta * half_inv_r0;
+    let deh = (dp_h * eta + p_h) * half_inv_r0;
+    let gr = mv(|m| m.eos_kernel.gr0) + b * (rho_new - r0);
+    let deta = r0 * v_new * v_new;
+    let pa = p_h - gr * eh;
+    let dpa = (dp_h - gr * deh) * deta - b * eh;
+    let (pb, dpb) = (gr, b);
+    let e0 = zv(|z| z.e) + de_dev + de_hg;
+    let p_old = zv(|z| z.p);
+    let e_free = (e0 - (0.5 * (p_old + pa) + q) * dv) / (1.0 + 0.5 * pb * dv);
+    let p_free = pa + pb * e_free;
+    let p_min = mv(|m| m.p_min);
+    let cut = p_free.lt(p_min);
+    let p = V::select(cut, p_min, p_free);
+    let e = V::select(cut, e0 - (0.5 * (p_old + p_min) + q) * dv, e_free);
 
-    // Sound speed and stable step at the new state.
-    let d13 = (xn[2] - xn[0]).powi(2) + (yn[2] - yn[0]).powi(2);
-    let d24 = (xn[3] - xn[1]).powi(2) + (yn[3] - yn[1]).powi(2);
-    let cb2 = (dpa + dpb * e + p * pb * (an * inv_mass) * (an * inv_mass))
-        .max(0.1 * m.eos.c0_mps * m.eos.c0_mps);
-    set_sound_and_dt(z, cb2, m, ph, an / d13.max(d24).sqrt(), ln_, d);
+    // Sound speed and signal rate at the new state (1/l_min = longest diagonal / A).
+    let cb2 = (dpa + dpb * e + p * pb * v_new * v_new).max(mv(|m| m.eos_kernel.c2_floor));
+    let c2 = cb2 + mv(|m| m.g4_3) * v_new;
+    let cs = c2.sqrt();
+    let ln_ = an.sqrt();
+    let beta = ph.cl * cs + 2.0 * ph.cq * ph.cq * ln_ * (-dneg);
+    let dx13 = c.x[2] - c.x[0];
+    let dy13 = c.y[2] - c.y[0];
+    let dx24 = c.x[3] - c.x[1];
+    let dy24 = c.y[3] - c.y[1];
+    let diag2 = (dx13 * dx13 + dy13 * dy13).max(dx24 * dx24 + dy24 * dy24);
+    let rate = (beta + (beta * beta + c2).sqrt()) * (diag2.sqrt() * ia);
 
     // Corner forces for the next node update: stress part.
     let pq = p + q;
     let (txx, tyy, txy) = (sxx - pq, syy - pq, sxy);
-    for a in 0..4 {
-        z.fx[a] = -(txx * bx[a] + txy * by[a]);
-        z.fy[a] = -(txy * bx[a] + tyy * by[a]);
-    }
+    let mut fx: [V; 4] = std::array::from_fn(|a| -(txx * bx[a] + txy * by[a]));
+    let mut fy: [V; 4] = std::array::from_fn(|a| -(txy * bx[a] + tyy * by[a]));
     // Hourglass part (viscous Flanagan–Belytschko).
-    z.hg_power = 0.0;
+    let mut hg_power = zero;
     if ph.hourglass > 0.0 {
         const GAMMA: [f64; 4] = [1.0, -1.0, 1.0, -1.0];
-        let gx = xn[0] - xn[1] + xn[2] - xn[3];
-        let gy = yn[0] - yn[1] + yn[2] - yn[3];
-        let mut gam = [0.0; 4];
-        let (mut qx, mut qy) = (0.0, 0.0);
+        let gx = c.x[0] - c.x[1] + c.x[2] - c.x[3];
+        let gy = c.y[0] - c.y[1] + c.y[2] - c.y[3];
+        let gam: [V; 4] = std::array::from_fn(|a| GAMMA[a] - (gx * bx[a] + gy * by[a]) * ia);
+        let (mut qx, mut qy) = (zero, zero);
         for a in 0..4 {
-            gam[a] = GAMMA[a] - (gx * bx[a] + gy * by[a]) * ia;
-            qx += gam[a] * vx[a];
-            qy += gam[a] * vy[a];
+            qx = qx + gam[a] * c.vx[a];
+            qy = qy + gam[a] * c.vy[a];
         }
-        let coef = 0.25 * ph.hourglass * rho_new * z.c * ln_;
+        let coef = 0.25 * ph.hourglass * rho_new * cs * ln_;
         for a in 0..4 {
-            z.fx[a] -= coef * qx * gam[a];
-            z.fy[a] -= coef * qy * gam[a];
+            fx[a] = fx[a] - coef * qx * gam[a];
+            fy[a] = fy[a] - coef * qy * gam[a];
         }
-        z.hg_power = coef * (qx * qx + qy * qy);
+        hg_power = coef * (qx * qx + qy * qy);
     }
-    Ok(())
+
+    // Failures, in the order the scalar update would meet them, before any store.
+    let (am_ok, an_ok, eos_ok) = (
+        am.gt(zero),
+        an.gt(zero),
+        eta.lt(mv(|m| m.eos_kernel.eta_max)),
+    );
+    let finite = [
+        e.finite(),
+        p.finite(),
+        sxx.finite(),
+        syy.finite(),
+        sxy.finite(),
+    ];
+    for k in 0..n {
+        let reason = if !am_ok[k] {
+            Some(if am.0[k].is_finite() {
+                ZoneFailure::Inverted
+            } else {
+                ZoneFailure::NotFinite
+            })
+        } else if !an_ok[k] || tangle[k] {
+            Some(if an.0[k].is_finite() {
+                ZoneFailure::Inverted
+            } else {
+                ZoneFailure::NotFinite
+            })
+        } else if not_converged[k] {
+            Some(ZoneFailure::NotConverged)
+        } else if !eos_ok[k] {
+            Some(ZoneFailure::EosRange)
+        } else if !finite.iter().all(|f| f[k]) {
+            Some(ZoneFailure::NotFinite)
+        } else {
+            None
+        };
+        if let Some(r) = reason {
+            return Err((k, r));
+        }
+    }
+    for (k, z) in zones.iter_mut().take(n).enumerate() {
+        z.area = an.0[k];
+        z.rho = rho_new.0[k];
+        z.e = e.0[k];
+        z.p = p.0[k];
+        z.q = q.0[k];
+        z.sxx = sxx.0[k];
+        z.syy = syy.0[k];
+        z.sxy = sxy.0[k];
+        z.eps_p = eps_p.0[k];
+        z.log_rate_p = log_rate.0[k];
+        z.rate_ratio_p = rate_ratio.0[k];
+        z.c = cs.0[k];
+        z.hg_power = hg_power.0[k];
+        z.fx = fx.map(|f| f.0[k]);
+        z.fy = fy.map(|f| f.0[k]);
+    }
+    Ok(rate)
+}
+
+/// Update one row of zones between node rows `top` and `bot` (positions at `n+1`,
+/// velocities at `n+½`), [`LANES`] zones per call of [`update_zones`]. Returns the
+/// largest signal rate of the row, or the column and reason of the first failing zone.
+pub fn update_row(
+    row: &mut [Zone],
+    top: &[Node],
+    bot: &[Node],
+    dt: f64,
+    mats: &[ZoneMaterial],
+    ph: &Physics,
+) -> Result<f64, (usize, ZoneFailure)> {
+    let mut rmax = 0.0f64;
+    for (j, chunk) in row.chunks_mut(LANES).enumerate() {
+        let i0 = j * LANES;
+        let n = chunk.len();
+        let c = Corners::of_row(top, bot, i0, n);
+        let rate = update_zones(chunk, &c, dt, mats, ph).map_err(|(k, f)| (i0 + k, f))?;
+        // Lanes past `n` repeat a zone without its radial return: not counted.
+        rmax = rate.0[..n].iter().fold(rmax, |a, &b| a.max(b));
+    }
+    Ok(rmax)
 }
 
 /// Sum of corner forces on node `(r, i)` from the adjacent zones.
@@ -356,8 +575,8 @@ pub struct Steps {
 #[inline]
 pub fn advance_node(n: &mut Node, fx: f64, fy: f64, fix_x: bool, s: Steps) {
     let dtn = 0.5 * (s.prev + s.next);
-    let ax = if fix_x { 0.0 } else { fx / n.mass };
-    let ay = fy / n.mass;
+    let ax = if fix_x { 0.0 } else { fx * n.inv_mass };
+    let ay = fy * n.inv_mass;
     n.vcx = n.vx + 0.5 * s.prev * ax;
     n.vcy = n.vy + 0.5 * s.prev * ay;
     n.vx += ax * dtn;
@@ -386,18 +605,18 @@ mod tests {
     use super::*;
 
     fn pmma() -> ZoneMaterial {
-        ZoneMaterial {
-            eos: MieGruneisen {
+        ZoneMaterial::new(
+            MieGruneisen {
                 rho0_kgpm3: 1186.0,
                 c0_mps: 2600.0,
                 s: 1.5,
                 gamma0: 0.97,
                 b: 0.0,
             },
-            g: 2.2e9,
-            strength: StrengthModel::ElasticPerfectlyPlastic { yield_pa: 357e6 },
-            p_min: -2e8,
-        }
+            2.2e9,
+            StrengthModel::ElasticPerfectlyPlastic { yield_pa: 357e6 },
+            -2e8,
+        )
     }
 
     const PH: Physics = Physics {
@@ -412,6 +631,7 @@ mod tests {
             rho: m.eos.rho0_kgpm3,
             area: h * h,
             mass: m.eos.rho0_kgpm3 * h * h,
+            inv_mass: 1.0 / (m.eos.rho0_kgpm3 * h * h),
             ..Default::default()
         };
         init_zone(&mut z, m, &PH, h);

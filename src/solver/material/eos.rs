@@ -35,6 +35,59 @@ pub struct MieGruneisen {
 /// zone is declared out of the model's range.
 const ETA_LIMIT_FRACTION: f64 = 0.95;
 
+/// A [`MieGruneisen`] EOS with its derived constants precomputed
+/// ([`MieGruneisen::kernel`]), so one evaluation in the zone kernel costs at most one
+/// division.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EosKernel {
+    /// ρ0 (kg/m³).
+    pub r0: f64,
+    /// ρ0 C0² (Pa).
+    pub k0: f64,
+    /// S.
+    pub s: f64,
+    /// Γ0 ρ0 (kg/m³).
+    pub gr0: f64,
+    /// Steinberg's b.
+    pub b: f64,
+    /// 1 / (2ρ0).
+    pub half_inv_r0: f64,
+    /// [`MieGruneisen::eta_max`].
+    pub eta_max: f64,
+    /// Floor of the squared bulk sound speed, C0²/10 (see
+    /// [`MieGruneisen::bulk_sound_speed_sq`]).
+    pub c2_floor: f64,
+}
+
+impl EosKernel {
+    /// `(A, B, dA/dρ, dB/dρ)` of `p = A(ρ) + B(ρ)·e` at density `rho`, with
+    /// `v = 1/rho` passed in (the caller has it without a division); `None` beyond the
+    /// EOS range.
+    #[inline]
+    pub fn linear_in_e_with_slopes(&self, rho: f64, v: f64) -> Option<(f64, f64, f64, f64)> {
+        let r0 = self.r0;
+        let eta = 1.0 - r0 * v;
+        if eta.is_nan() || eta >= self.eta_max {
+            return None;
+        }
+        let k0 = self.k0;
+        let (ph, dph) = if eta > 0.0 {
+            let id = 1.0 / (1.0 - self.s * eta);
+            let id2 = id * id;
+            (k0 * eta * id2, k0 * (1.0 + self.s * eta) * id2 * id)
+        } else {
+            (k0 * eta, k0)
+        };
+        let eh = ph * eta * self.half_inv_r0;
+        let deh = (dph * eta + ph) * self.half_inv_r0;
+        let gr = self.gr0 + self.b * (rho - r0);
+        let deta = r0 * v * v;
+        let a = ph - gr * eh;
+        let da = (dph - gr * deh) * deta - self.b * eh;
+        Some((a, gr, da, self.b))
+    }
+}
+
 impl MieGruneisen {
     /// Compression `η = 1 − ρ0/ρ` above which the EOS is declared invalid.
     pub fn eta_max(&self) -> f64 {
@@ -56,27 +109,22 @@ impl MieGruneisen {
     /// is `c² = dA/dρ + e dB/dρ + p B/ρ²` without a second evaluation.
     #[inline]
     pub fn linear_in_e_with_slopes(&self, rho: f64) -> Option<(f64, f64, f64, f64)> {
+        self.kernel().linear_in_e_with_slopes(rho, 1.0 / rho)
+    }
+
+    /// The coefficients precomputed for the zone kernel.
+    pub fn kernel(&self) -> EosKernel {
         let r0 = self.rho0_kgpm3;
-        let eta = 1.0 - r0 / rho;
-        if eta.is_nan() || eta >= self.eta_max() {
-            return None;
+        EosKernel {
+            r0,
+            k0: r0 * self.c0_mps * self.c0_mps,
+            s: self.s,
+            gr0: self.gamma0 * r0,
+            b: self.b,
+            half_inv_r0: 0.5 / r0,
+            eta_max: self.eta_max(),
+            c2_floor: 0.1 * self.c0_mps * self.c0_mps,
         }
-        let k0 = r0 * self.c0_mps * self.c0_mps;
-        let (ph, dph) = if eta > 0.0 {
-            let d = 1.0 - self.s * eta;
-            let id2 = 1.0 / (d * d);
-            (k0 * eta * id2, k0 * (1.0 + self.s * eta) * id2 / d)
-        } else {
-            (k0 * eta, k0)
-        };
-        let half_r0 = 0.5 / r0;
-        let eh = ph * eta * half_r0;
-        let deh = (dph * eta + ph) * half_r0;
-        let gr = self.gamma0 * r0 + self.b * (rho - r0);
-        let deta = r0 / (rho * rho);
-        let a = ph - gr * eh;
-        let da = (dph - gr * deh) * deta - self.b * eh;
-        Some((a, gr, da, self.b))
     }
 
     /// Pressure at density `rho` and specific energy `e`.

@@ -33,7 +33,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-pub use eos::MieGruneisen;
+pub use eos::{EosKernel, MieGruneisen};
 pub use strength::StrengthModel;
 
 use crate::{Error, Result};

@@ -64,6 +64,66 @@ pub enum StrengthModel {
     },
 }
 
+/// Newton iterations allowed in the radial return before the step is declared failed
+/// (a converging solve from a warm start takes 1–3).
+pub const MAX_RETURN_ITERATIONS: u32 = 50;
+
+/// Outcome of a radial return ([`StrengthModel::return_map`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReturnMap {
+    /// Plastic strain increment `Δεp ≥ 0` (0 for an elastic step).
+    pub dep: f64,
+    /// `ξ = ln(ε̇p/ε̇0)` at the solution, with `ε̇0` the model's reference rate
+    /// (Johnson–Cook `ε̇ref`, Cowper–Symonds `D ε̇ref`): the warm start of the next step.
+    /// NaN for an elastic, rate-independent or closed-form step.
+    pub log_rate: f64,
+    /// `e^ξ` (NaN where `log_rate` is).
+    pub rate_ratio: f64,
+    /// Newton iterations used (0 for a closed-form return).
+    pub iterations: u32,
+}
+
+impl ReturnMap {
+    /// The warm start this result gives the next step of the same zone.
+    pub fn warm_start(&self) -> WarmStart {
+        WarmStart {
+            log_rate: self.log_rate,
+            rate_ratio: self.rate_ratio,
+        }
+    }
+}
+
+/// Newton step in ξ below which the iteration stops: the error after it is of order
+/// its square, ~1e-10 in ξ, i.e. a relative error of 1e-10 in `Δεp`.
+const FINAL_STEP: f64 = 1e-5;
+
+/// A starting point for the radial return's Newton iteration: `ξ = ln(ε̇p/ε̇0)` of an
+/// earlier step and `e^ξ`. Any value converges; [`WarmStart::NONE`] starts at the
+/// rate-independent increment.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WarmStart {
+    /// ξ.
+    pub log_rate: f64,
+    /// e^ξ.
+    pub rate_ratio: f64,
+}
+
+impl WarmStart {
+    /// No guess.
+    pub const NONE: WarmStart = WarmStart {
+        log_rate: f64::NAN,
+        rate_ratio: f64::NAN,
+    };
+
+    /// The start at plastic rate `rate_ratio = ε̇p/ε̇0`.
+    pub fn at_ratio(rate_ratio: f64) -> WarmStart {
+        WarmStart {
+            log_rate: rate_ratio.ln(),
+            rate_ratio,
+        }
+    }
+}
+
 impl StrengthModel {
     /// Flow stress (Pa) at plastic strain `eps_p` and effective strain rate `rate_per_s`.
     #[inline]
@@ -125,19 +185,69 @@ impl StrengthModel {
         }
     }
 
-    /// Rate factor and its derivative with respect to the rate.
-    #[inline]
-    fn rate_factor(&self, rate: f64) -> (f64, f64) {
-        match *self {
-            StrengthModel::None | StrengthModel::ElasticPerfectlyPlastic { .. } => (1.0, 0.0),
+    /// Plastic increment that returns a trial stress `seq_trial` (von Mises, Pa) to the
+    /// rate-dependent yield surface over a step `dt`, for shear modulus `g`: the root of
+    /// `seq_trial − 3GΔ − Y_h(εp) R(Δ/dt)`, with the strain hardening `Y_h` taken at the
+    /// start of the step and the rate factor `R` implicit. `None` when the iteration did
+    /// not converge (the caller stops the run).
+    pub fn return_map(&self, seq_trial: f64, eps_p: f64, g: f64, dt: f64) -> Option<ReturnMap> {
+        self.return_map_from(seq_trial, eps_p, g, dt, WarmStart::NONE)
+    }
+
+    /// [`StrengthModel::return_map`] warm-started from an earlier step's rate
+    /// ([`ReturnMap::warm_start`]).
+    ///
+    /// - Elastic–perfectly plastic: `Δ = (σ_trial − Y0)/3G` directly.
+    /// - Cowper–Symonds with `p = 2`: in `q = (ε̇/Dε̇ref)^½` the consistency condition is
+    ///   the quadratic `3G dt Dε̇ref q² + Y_h q − (σ_trial − Y_h) = 0`, solved in closed form
+    ///   (the cancellation-free root).
+    /// - Johnson–Cook and general Cowper–Symonds: Newton in `ξ = ln(ε̇/ε̇0)`, where the
+    ///   residual is concave and decreasing; from the right of the root it converges
+    ///   monotonically, from the left one step crosses to the right. Iterates are kept at
+    ///   or left of the rate-independent increment. In ξ the Johnson–Cook factor is
+    ///   `1 + Cξ`, so each iteration costs one `exp` (Cowper–Symonds two).
+    pub fn return_map_from(
+        &self,
+        seq_trial: f64,
+        eps_p: f64,
+        g: f64,
+        dt: f64,
+        warm: WarmStart,
+    ) -> Option<ReturnMap> {
+        const ELASTIC: ReturnMap = ReturnMap {
+            dep: 0.0,
+            log_rate: f64::NAN,
+            rate_ratio: f64::NAN,
+            iterations: 0,
+        };
+        // Cheap elastic test first: A bounds the hardening from below.
+        if matches!(self, StrengthModel::None)
+            || seq_trial <= self.lowest_flow_stress_pa()
+            || g <= 0.0
+        {
+            return Some(ELASTIC);
+        }
+        let h = self.hardening(eps_p);
+        if seq_trial <= h {
+            return Some(ELASTIC);
+        }
+        let g3 = 3.0 * g;
+        let hi = (seq_trial - h) / g3;
+        let rate_independent = ReturnMap { dep: hi, ..ELASTIC };
+        // (reference rate of ξ, Johnson–Cook C or 0, Cowper–Symonds 1/p or 0)
+        let (rate0, c_jc, inv_p) = match *self {
+            StrengthModel::None | StrengthModel::ElasticPerfectlyPlastic { .. } => {
+                return Some(rate_independent)
+            }
             StrengthModel::JohnsonCook {
                 c, ref_rate_per_s, ..
             } => {
-                if rate > ref_rate_per_s {
-                    (1.0 + c * (rate / ref_rate_per_s).ln(), c / rate)
-                } else {
-                    (1.0, 0.0)
+                // Below the reference rate R = 1, so if even Δ = hi is that slow, hi is
+                // the root.
+                if hi <= ref_rate_per_s * dt || c == 0.0 {
+                    return Some(rate_independent);
                 }
+                (ref_rate_per_s, c, 0.0)
             }
             StrengthModel::CowperSymonds {
                 d,
@@ -146,74 +256,95 @@ impl StrengthModel {
                 ..
             } => {
                 let k = d * ref_rate_per_s;
-                let r = (rate / k).max(0.0);
-                if r <= 0.0 {
-                    (1.0, 0.0)
-                } else if p == 2.0 {
-                    let q = r.sqrt();
-                    (1.0 + q, 0.5 / (q * k))
-                } else {
-                    let q = r.powf(1.0 / p);
-                    (1.0 + q, q / (p * r * k))
+                if p == 2.0 {
+                    let a2 = g3 * dt * k;
+                    let rhs = seq_trial - h;
+                    let q = 2.0 * rhs / (h + (h * h + 4.0 * a2 * rhs).sqrt());
+                    let dep = (dt * k * q * q).min(hi);
+                    return Some(ReturnMap { dep, ..ELASTIC });
                 }
+                (k, 0.0, 1.0 / p)
+            }
+        };
+        let scale = dt * rate0; // Δ = scale · e^ξ
+        let tol = 1e-9 * seq_trial;
+        // The iterate is (ξ, e^ξ); the warm start carries both, so no exp is needed to
+        // begin.
+        let (mut xi, mut ratio) = if warm.log_rate.is_finite() && warm.rate_ratio > 0.0 {
+            if c_jc > 0.0 && warm.log_rate < 0.0 {
+                // Johnson–Cook's root lies at ξ > 0 (R = 1 + Cξ only holds there).
+                (0.0, 1.0)
+            } else {
+                (warm.log_rate, warm.rate_ratio)
+            }
+        } else {
+            let r = hi / scale;
+            (r.ln(), r)
+        };
+        let mut dep = scale * ratio;
+        if dep.is_nan() || dep >= hi {
+            ratio = hi / scale;
+            xi = ratio.ln();
+            dep = hi;
+        }
+        for it in 1..=MAX_RETURN_ITERATIONS {
+            let (r, dr) = if c_jc > 0.0 {
+                (
+                    seq_trial - g3 * dep - h * (1.0 + c_jc * xi),
+                    -g3 * dep - h * c_jc,
+                )
+            } else {
+                let q = (inv_p * xi).exp();
+                (
+                    seq_trial - g3 * dep - h * (1.0 + q),
+                    -g3 * dep - h * inv_p * q,
+                )
+            };
+            if r.abs() <= tol {
+                return Some(ReturnMap {
+                    dep,
+                    log_rate: xi,
+                    rate_ratio: ratio,
+                    iterations: it,
+                });
+            }
+            let step = r / dr;
+            xi -= step;
+            if step.abs() < FINAL_STEP {
+                // Quadratic convergence: the next residual is ~|step|² of this one, far
+                // below `tol`; e^−step to second order is exact to rounding here.
+                ratio *= 1.0 - step * (1.0 - 0.5 * step);
+                return Some(ReturnMap {
+                    dep: (scale * ratio).min(hi),
+                    log_rate: xi,
+                    rate_ratio: ratio,
+                    iterations: it,
+                });
+            }
+            ratio = xi.exp();
+            dep = scale * ratio;
+            if dep.is_nan() {
+                return None;
+            }
+            if dep >= hi {
+                ratio = hi / scale;
+                xi = ratio.ln();
+                dep = hi;
             }
         }
+        None
     }
 
-    /// Plastic increment `Δεp ≥ 0` that returns a trial stress `seq_trial` (von Mises,
-    /// Pa) to the rate-dependent yield surface over a step `dt`, for shear modulus `g`:
-    /// the root of `seq_trial − 3GΔ − Y_h(εp) R(Δ/dt)`, with the strain hardening `Y_h`
-    /// taken at the start of the step and the rate factor `R` implicit. Newton runs in
-    /// `x = ln Δ`, where the residual is concave and decreasing for both rate laws, so
-    /// starting from the rate-independent increment (the right of the root) it converges
-    /// monotonically, typically in 2–6 iterations. Returns 0 for an elastic trial.
-    pub fn return_map(&self, seq_trial: f64, eps_p: f64, g: f64, dt: f64) -> f64 {
-        self.return_map_from(seq_trial, eps_p, g, dt, 0.0)
-    }
-
-    /// [`StrengthModel::return_map`] with a starting guess (e.g. the previous step's
-    /// plastic rate × dt): Newton on a concave function overshoots at most once from the
-    /// left, then converges monotonically, so any positive guess is safe.
-    pub fn return_map_from(&self, seq_trial: f64, eps_p: f64, g: f64, dt: f64, guess: f64) -> f64 {
-        // Cheap elastic test first: A bounds the hardening from below.
-        let a = match *self {
+    /// The lowest flow stress the model can give (`A`, or `Y0`; 0 for `None`): trial
+    /// stresses at or below it are elastic whatever the plastic strain and rate.
+    pub fn lowest_flow_stress_pa(&self) -> f64 {
+        match *self {
             StrengthModel::None => 0.0,
             StrengthModel::ElasticPerfectlyPlastic { yield_pa } => yield_pa,
             StrengthModel::JohnsonCook { a_pa, .. } | StrengthModel::CowperSymonds { a_pa, .. } => {
                 a_pa
             }
-        };
-        if seq_trial <= a {
-            return 0.0;
         }
-        let h = self.hardening(eps_p);
-        if seq_trial <= h || g <= 0.0 {
-            return 0.0;
-        }
-        let hi = (seq_trial - h) / (3.0 * g);
-        if matches!(self, StrengthModel::ElasticPerfectlyPlastic { .. }) {
-            return hi;
-        }
-        let tol = 1e-9 * seq_trial;
-        let x_hi = hi.ln();
-        let mut d = if guess > 0.0 && guess < hi { guess } else { hi };
-        let mut x = d.ln();
-        for _ in 0..50 {
-            let rate = d / dt;
-            let (rf, drf) = self.rate_factor(rate);
-            let r = seq_trial - 3.0 * g * d - h * rf;
-            if r.abs() <= tol || (d == hi && r >= 0.0) {
-                return d;
-            }
-            let dr = -3.0 * g * d - h * drf * rate;
-            let step = r / dr;
-            x = (x - step).min(x_hi);
-            d = if x == x_hi { hi } else { x.exp() };
-            if step.abs() < 1e-12 {
-                break;
-            }
-        }
-        d.min(hi)
     }
 
     /// Flow stress at zero plastic strain and a quasi-static rate.
@@ -329,16 +460,63 @@ mod tests {
         };
         let (g, dt, eps) = (26.9e9, 1e-9, 0.01);
         let trial = 1.5e9;
-        let d = m.return_map(trial, eps, g, dt);
+        let d = m.return_map(trial, eps, g, dt).unwrap().dep;
         // Hardening at the start of the step, rate factor at the end.
         let yh = m.flow_stress(eps, 0.0);
         let resid = trial - 3.0 * g * d - yh * m.flow_stress(eps, d / dt) / yh;
         assert!(d > 0.0 && resid.abs() < 1e-6 * trial, "d {d} resid {resid}");
-        assert_eq!(m.return_map(100e6, eps, g, dt), 0.0);
-        // Any starting guess converges to the same root.
-        for guess in [1e-12, 1e-6, d, 1e-2, 1.0] {
-            let dg = m.return_map_from(trial, eps, g, dt, guess);
-            assert!((dg - d).abs() <= 1e-6 * d, "guess {guess}: {dg} vs {d}");
+        assert_eq!(m.return_map(100e6, eps, g, dt).unwrap().dep, 0.0);
+        // Any starting guess (as a plastic rate) converges to the same root.
+        for rate in [1e-3, 1.0, 1e3, d / dt, 1e7, 1e9, 1e15] {
+            let r = m
+                .return_map_from(trial, eps, g, dt, WarmStart::at_ratio(rate))
+                .unwrap();
+            assert!(
+                (r.dep - d).abs() <= 1e-6 * d,
+                "guess {rate}: {} vs {d}",
+                r.dep
+            );
+            assert!(
+                r.iterations <= 12,
+                "guess {rate}: {} iterations",
+                r.iterations
+            );
+        }
+    }
+
+    #[test]
+    fn cowper_symonds_returns_satisfy_consistency() {
+        // p = 2 takes the closed form, p = 3 the Newton iteration; both must satisfy
+        // σ_trial − 3GΔ = Y_h (1 + (Δ/(dt D ε̇ref))^(1/p)).
+        for p in [2.0, 3.0] {
+            let m = StrengthModel::CowperSymonds {
+                a_pa: 250e6,
+                b_pa: 100e6,
+                n: 0.24,
+                d: 500e3,
+                p,
+                ref_rate_per_s: 1.0,
+            };
+            let (g, dt, eps) = (47.7e9, 2e-9, 0.05);
+            let trial = 900e6;
+            let r = m.return_map(trial, eps, g, dt).unwrap();
+            let yh = m.flow_stress(eps, 0.0); // the rate factor is 1 at zero rate
+            let want = yh * (1.0 + (r.dep / dt / 500e3).powf(1.0 / p));
+            let got = trial - 3.0 * g * r.dep;
+            assert!(
+                r.dep > 0.0 && (got - want).abs() < 1e-6 * trial,
+                "p {p}: {got} vs {want}"
+            );
+            let warm = m
+                .return_map_from(trial, eps, g, dt, r.warm_start())
+                .unwrap();
+            assert!((warm.dep - r.dep).abs() <= 1e-9 * r.dep);
+            // Started from a nearby rate (the next step's typical case).
+            let near = m
+                .return_map_from(trial * 1.01, eps, g, dt, r.warm_start())
+                .unwrap();
+            let cold = m.return_map(trial * 1.01, eps, g, dt).unwrap();
+            assert!((near.dep - cold.dep).abs() <= 1e-8 * cold.dep);
         }
     }
 

@@ -34,8 +34,8 @@ pub fn interface_rows(
     let dtn = 0.5 * (s.prev + s.next);
     for i in 0..l.ncols() {
         let fix_x = !l.periodic && (i == 0 || i == l.nx);
-        let (ffx, ffy) = gather(l, zones, rf, i);
-        let (ftx, fty) = gather(l, zones, rt, i);
+        let (ffx, ffy) = gather(l, zones, 0, rf, i);
+        let (ftx, fty) = gather(l, zones, 0, rt, i);
         let nf = &mut flyer_row[i];
         let nt = &mut target_row[i];
         if bonded[i] {

@@ -26,11 +26,11 @@ pub mod microstructure;
 pub mod output;
 pub mod scene;
 pub mod step;
+pub mod sweep;
 
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
-use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::{Error, Result};
@@ -188,7 +188,9 @@ struct Energies {
     momentum: f64,
 }
 
-fn energies(mesh: &Mesh) -> Energies {
+/// Kinetic energy and y momentum of the nodes (time-centred velocities; a periodic
+/// mesh's image column is not counted).
+fn kinetic_and_momentum(mesh: &Mesh) -> (f64, f64) {
     let l = mesh.layout;
     let ncols = l.ncols();
     let last = if l.periodic { l.nx } else { ncols };
@@ -199,11 +201,15 @@ fn energies(mesh: &Mesh) -> Energies {
             p += n.mass * n.vcy;
         }
     }
-    let ie = mesh.zones.iter().map(|z| z.mass * z.e).sum();
+    (k, p)
+}
+
+fn energies(mesh: &Mesh) -> Energies {
+    let (kinetic, momentum) = kinetic_and_momentum(mesh);
     Energies {
-        kinetic: k,
-        internal: ie,
-        momentum: p,
+        kinetic,
+        internal: mesh.zones.iter().map(|z| z.mass * z.e).sum(),
+        momentum,
     }
 }
 
@@ -382,7 +388,7 @@ fn run(
         ProgressBar::hidden()
     };
 
-    let min_rows = (256 / nx).max(1);
+    let starts = sweep::block_starts(&l, threads);
     let mut t = 0.0f64;
     let mut failure: Option<Error> = None;
     let mut k_out = 0usize;
@@ -421,29 +427,40 @@ fn run(
         s.next = dt;
         let landing = !finished && rem <= base;
 
-        // Node update (momentum), interface rows afterwards in sequence.
-        {
-            let zones = &mesh.zones;
-            let rf = l.interface_flyer_row();
-            mesh.nodes
-                .par_chunks_mut(ncols)
-                .with_min_len(min_rows)
-                .enumerate()
-                .for_each(|(r, row)| {
-                    if r != rf && r != rf + 1 {
-                        step::node_row(&l, zones, r, row, s);
-                    }
+        // Outputs at t need the zones' state at t, which the sweep advances: keep it.
+        let internal_t = if out_now {
+            mesh.zones.iter().map(|z| z.mass * z.e).sum::<f64>()
+        } else {
+            0.0
+        };
+        let mut snap_mesh = snap_now.then(|| mesh.clone());
+
+        // Node update (momentum) and, unless finished, the zone update (stress,
+        // energy, forces) with the stable step, in one sweep (see `sweep`).
+        let swept = sweep::sweep(&mut mesh, &starts, s, !finished, &zmats, &ph);
+        let rate = match swept {
+            Ok((lost, rate)) => {
+                contact_lost += lost;
+                Some(rate)
+            }
+            Err((i, jz, f)) => {
+                let mat = &mats[mesh.zones[jz * nx + i].mat as usize].name;
+                let (part, row) = if jz < nyf {
+                    ("flyer", jz)
+                } else {
+                    ("target", jz - nyf)
+                };
+                failure = Some(Error::SimulationFailed {
+                    column: i,
+                    row,
+                    part: part.to_string(),
+                    time_s: t + dt,
+                    material: mat.clone(),
+                    reason: f.describe().to_string(),
                 });
-            let (a, b) = mesh.nodes.split_at_mut((rf + 1) * ncols);
-            contact_lost += boundary::interface_rows(
-                &l,
-                zones,
-                &mut a[rf * ncols..],
-                &mut b[..ncols],
-                &mut mesh.bonded,
-                s,
-            );
-        }
+                None
+            }
+        };
 
         // Outputs at t (node velocities centred at t, positions x^n = x^{n+1} − v dt).
         if out_now {
@@ -457,58 +474,23 @@ fn run(
                 sum += fs_weights[i] * n.vcy;
             }
             ufs.push(sum / wsum);
-            let en = energies(&mesh);
+            let (kinetic, _) = kinetic_and_momentum(&mesh);
             if e0.kinetic > 0.0 {
-                let drift = (en.kinetic + en.internal + contact_lost - e0.kinetic) / e0.kinetic;
+                let drift = (kinetic + internal_t + contact_lost - e0.kinetic) / e0.kinetic;
                 max_drift = max_drift.max(drift.abs());
             }
             k_out += 1;
         }
-        if snap_now {
-            snapshots.push(output::snapshot(&mesh, t, s.next));
+        if let Some(sm) = snap_mesh.as_mut() {
+            sm.nodes.copy_from_slice(&mesh.nodes);
+            snapshots.push(output::snapshot(sm, t, s.next));
             k_snap += 1;
         }
+        let Some(rate) = rate else { break };
         if finished {
             break;
         }
-
-        // Zone update (stress, energy, forces) and the stable step.
-        {
-            let nodes = &mesh.nodes;
-            let zm = &zmats;
-            let res = mesh
-                .zones
-                .par_chunks_mut(nx)
-                .with_min_len(min_rows)
-                .enumerate()
-                .map(|(jz, row)| {
-                    let r = l.top_row(jz);
-                    let top = &nodes[r * ncols..(r + 1) * ncols];
-                    let bot = &nodes[(r + 1) * ncols..(r + 2) * ncols];
-                    step::update_row(row, top, bot, dt, zm, &ph).map_err(|(i, f)| (i, jz, f))
-                })
-                .try_reduce(|| 0.0, |a, b| Ok(a.max(b)));
-            match res {
-                Ok(r) => dt_cfl = ph.cfl / r,
-                Err((i, jz, f)) => {
-                    let mat = &mats[mesh.zones[jz * nx + i].mat as usize].name;
-                    let (part, row) = if jz < nyf {
-                        ("flyer", jz)
-                    } else {
-                        ("target", jz - nyf)
-                    };
-                    failure = Some(Error::SimulationFailed {
-                        column: i,
-                        row,
-                        part: part.to_string(),
-                        time_s: t + dt,
-                        material: mat.clone(),
-                        reason: f.describe().to_string(),
-                    });
-                    break;
-                }
-            }
-        }
+        dt_cfl = ph.cfl / rate;
         s.prev = dt;
         t = if landing { t_event } else { t + dt };
         steps += 1;

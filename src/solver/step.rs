@@ -529,12 +529,14 @@ pub fn update_row(
     Ok(rmax)
 }
 
-/// Sum of corner forces on node `(r, i)` from the adjacent zones.
+/// Sum of corner forces on node `(r, i)` from the adjacent zones; `zones` holds the
+/// zone rows from `zrow0` on.
 #[inline]
-pub fn gather(l: &Layout, zones: &[Zone], r: usize, i: usize) -> (f64, f64) {
+pub fn gather(l: &Layout, zones: &[Zone], zrow0: usize, r: usize, i: usize) -> (f64, f64) {
     let nx = l.nx;
     let (mut fx, mut fy) = (0.0, 0.0);
     if let Some(jz) = l.zone_below(r) {
+        let jz = jz - zrow0;
         // This node is corner 0 of the zone to its right, corner 1 of the one to its left.
         if let Some(iz) = l.right_zone(i) {
             let z = &zones[jz * nx + iz];
@@ -548,6 +550,7 @@ pub fn gather(l: &Layout, zones: &[Zone], r: usize, i: usize) -> (f64, f64) {
         }
     }
     if let Some(jz) = l.zone_above(r) {
+        let jz = jz - zrow0;
         if let Some(iz) = l.right_zone(i) {
             let z = &zones[jz * nx + iz];
             fx += z.fx[3];
@@ -589,11 +592,12 @@ pub fn advance_node(n: &mut Node, fx: f64, fy: f64, fix_x: bool, s: Steps) {
     n.y += n.vy * s.next;
 }
 
-/// Node update of one whole row that has no interface coupling.
-pub fn node_row(l: &Layout, zones: &[Zone], r: usize, row: &mut [Node], s: Steps) {
+/// Node update of one whole row that has no interface coupling (`zones` from zone row
+/// `zrow0` on).
+pub fn node_row(l: &Layout, zones: &[Zone], zrow0: usize, r: usize, row: &mut [Node], s: Steps) {
     let ncols = l.ncols();
     for (i, n) in row.iter_mut().enumerate().take(ncols) {
-        let (fx, fy) = gather(l, zones, r, i);
+        let (fx, fy) = gather(l, zones, zrow0, r, i);
         let fix_x = !l.periodic && (i == 0 || i == l.nx);
         advance_node(n, fx, fy, fix_x, s);
     }

@@ -1,0 +1,298 @@
+//! One fused pass per time step: the node update (momentum) and the zone update of the
+//! same step in a single sweep down the mesh, in blocks of rows that run in parallel.
+//!
+//! The two-pass leapfrog (all nodes, then all zones) is reordered without changing any
+//! arithmetic. A *node unit* is a node row, or the interface's pair of rows (see
+//! [`super::mesh`]); unit `u` lies between zone rows `u − 1` and `u`. Its update needs
+//! the step-`n` forces of those two zone rows, and zone row `jz` needs units `jz` and
+//! `jz + 1` advanced. So within a block of zone rows `[z0, z1)` the sweep is: for each
+//! `jz`, advance unit `jz + 1`, then update zone row `jz`. The first unit of every
+//! block reads the zone row above the block, so all block-start units are advanced
+//! first, in sequence; the interface unit is always a block start, so its bonding logic
+//! (which carries state across the row) runs there. A node row is read by the zone
+//! update right after it is written, while it is still in cache, and a step has one
+//! parallel region instead of two.
+//!
+//! Every node and zone gets exactly the inputs and operations of the two-pass update,
+//! so results do not depend on the block partition or the number of threads.
+
+use rayon::prelude::*;
+
+use super::boundary;
+use super::mesh::{Layout, Mesh, Node, Zone};
+use super::step::{self, Physics, Steps, ZoneFailure, ZoneMaterial};
+
+/// Zone rows per block, at least, so a block's work outweighs its scheduling.
+const MIN_BLOCK_ZONES: usize = 2048;
+
+/// First node row of unit `u` and its number of rows.
+#[inline]
+fn unit_rows(l: &Layout, u: usize) -> (usize, usize) {
+    if u < l.nyf {
+        (u, 1)
+    } else if u == l.nyf {
+        (u, 2)
+    } else {
+        (u + 1, 1)
+    }
+}
+
+/// Block starts (zone rows, ascending, beginning with 0 and including the interface
+/// unit `nyf`), for about `4 × threads` blocks.
+pub fn block_starts(l: &Layout, threads: usize) -> Vec<usize> {
+    let nz = l.nzrows();
+    let per = (nz / (4 * threads.max(1)))
+        .max(MIN_BLOCK_ZONES.div_ceil(l.nx.max(1)))
+        .max(1);
+    let mut starts: Vec<usize> = (0..nz).step_by(per).collect();
+    starts.push(l.nyf);
+    starts.sort_unstable();
+    starts.dedup();
+    starts
+}
+
+/// A block's share of the mesh during a sweep.
+struct Block<'a> {
+    /// Zone rows `[z0, z1)`.
+    z0: usize,
+    z1: usize,
+    /// Whether the block ends at the last zone row (then it owns the free-surface unit).
+    last: bool,
+    /// Node rows of unit `z0` (already advanced).
+    top: &'a [Node],
+    /// First node row of `top`.
+    top_row: usize,
+    /// Node rows of units `z0 + 1 ..` up to unit `z1` excluded (included when `last`).
+    mid: &'a mut [Node],
+    /// First node row of `mid`.
+    mid_row: usize,
+    /// Node rows of unit `z1` (already advanced), unless `last`.
+    bottom: &'a [Node],
+    /// First node row of `bottom`.
+    bottom_row: usize,
+    /// Zone rows `[z0, z1)`.
+    zones: &'a mut [Zone],
+}
+
+impl Block<'_> {
+    /// Advance the block's own units and update its zone rows (or only the units).
+    fn sweep(
+        &mut self,
+        l: &Layout,
+        s: Steps,
+        zones_too: bool,
+        mats: &[ZoneMaterial],
+        ph: &Physics,
+    ) -> Result<f64, (usize, usize, ZoneFailure)> {
+        let (nx, ncols) = (l.nx, l.ncols());
+        let Block {
+            z0,
+            z1,
+            last,
+            top,
+            top_row,
+            mid,
+            mid_row,
+            bottom,
+            bottom_row,
+            zones,
+        } = self;
+        let (z0, z1, last) = (*z0, *z1, *last);
+        let mut rmax = 0.0f64;
+        for jz in z0..z1 {
+            let u = jz + 1;
+            if u < z1 || last {
+                let (r, _) = unit_rows(l, u);
+                let k = r - *mid_row;
+                step::node_row(l, zones, z0, r, &mut mid[k * ncols..(k + 1) * ncols], s);
+            }
+            if zones_too {
+                let row = |r: usize| -> &[Node] {
+                    let (piece, r0): (&[Node], usize) = if !last && r >= *bottom_row {
+                        (bottom, *bottom_row)
+                    } else if r >= *mid_row {
+                        (mid, *mid_row)
+                    } else {
+                        (top, *top_row)
+                    };
+                    &piece[(r - r0) * ncols..(r - r0 + 1) * ncols]
+                };
+                let tr = l.top_row(jz);
+                let k = (jz - z0) * nx;
+                let rate = step::update_row(
+                    &mut zones[k..k + nx],
+                    row(tr),
+                    row(tr + 1),
+                    s.next,
+                    mats,
+                    ph,
+                )
+                .map_err(|(i, f)| (i, jz, f))?;
+                rmax = rmax.max(rate);
+            }
+        }
+        Ok(rmax)
+    }
+}
+
+/// One step: advance every node unit with the step-`n` forces and, if `zones_too`,
+/// update every zone over `s.next`. Returns the kinetic energy dissipated at the
+/// interface and the largest zone signal rate (0 without zones), or the column, zone
+/// row and reason of a failing zone.
+pub fn sweep(
+    mesh: &mut Mesh,
+    starts: &[usize],
+    s: Steps,
+    zones_too: bool,
+    mats: &[ZoneMaterial],
+    ph: &Physics,
+) -> Result<(f64, f64), (usize, usize, ZoneFailure)> {
+    let l = mesh.layout;
+    let (nx, ncols, nz) = (l.nx, l.ncols(), l.nzrows());
+    // Block-start units first, in sequence (they read the zone row above the block).
+    let mut lost = 0.0;
+    for &z0 in starts {
+        let (r, n) = unit_rows(&l, z0);
+        if n == 2 {
+            let (a, b) = mesh.nodes.split_at_mut((r + 1) * ncols);
+            lost += boundary::interface_rows(
+                &l,
+                &mesh.zones,
+                &mut a[r * ncols..],
+                &mut b[..ncols],
+                &mut mesh.bonded,
+                s,
+            );
+        } else {
+            step::node_row(
+                &l,
+                &mesh.zones,
+                0,
+                r,
+                &mut mesh.nodes[r * ncols..(r + 1) * ncols],
+                s,
+            );
+        }
+    }
+
+    // Split nodes and zones into the blocks' pieces.
+    let mut blocks = Vec::with_capacity(starts.len());
+    let mut nodes_rest: &mut [Node] = &mut mesh.nodes;
+    let mut zones_rest: &mut [Zone] = &mut mesh.zones;
+    let mut row_at = 0usize; // first node row of `nodes_rest`
+    let mut tops: Vec<(&[Node], usize)> = Vec::with_capacity(starts.len());
+    let mut mids: Vec<(&mut [Node], usize)> = Vec::with_capacity(starts.len());
+    for (b, &z0) in starts.iter().enumerate() {
+        let (r0, n0) = unit_rows(&l, z0);
+        debug_assert_eq!(r0, row_at);
+        let (top, rest) = std::mem::take(&mut nodes_rest).split_at_mut(n0 * ncols);
+        tops.push((&*top, r0));
+        let mid_row = r0 + n0;
+        let mid_end = match starts.get(b + 1) {
+            Some(&z1) => unit_rows(&l, z1).0,
+            None => l.nrows(),
+        };
+        let (mid, rest) = rest.split_at_mut((mid_end - mid_row) * ncols);
+        mids.push((mid, mid_row));
+        nodes_rest = rest;
+        row_at = mid_end;
+    }
+    for (b, ((mid, mid_row), &z0)) in mids.into_iter().zip(starts).enumerate() {
+        let z1 = starts.get(b + 1).copied().unwrap_or(nz);
+        let (zb, rest) = std::mem::take(&mut zones_rest).split_at_mut((z1 - z0) * nx);
+        zones_rest = rest;
+        let (bottom, bottom_row) = tops.get(b + 1).copied().unwrap_or((&[], usize::MAX));
+        blocks.push(Block {
+            z0,
+            z1,
+            last: b + 1 == starts.len(),
+            top: tops[b].0,
+            top_row: tops[b].1,
+            mid,
+            mid_row,
+            bottom,
+            bottom_row,
+            zones: zb,
+        });
+    }
+
+    let rate = blocks
+        .par_iter_mut()
+        .map(|blk| blk.sweep(&l, s, zones_too, mats, ph))
+        .try_reduce(|| 0.0, |a, b| Ok(a.max(b)))?;
+    Ok((lost, rate))
+}
+
+#[cfg(test)]
+#[allow(clippy::unwrap_used)]
+mod tests {
+    use super::*;
+    use crate::solver::material::builtin;
+
+    /// Al on PMMA with a column of SLG zones, 40 steps, swept with the given blocks.
+    fn run(starts: &[usize]) -> Mesh {
+        let (nx, nyf, nyt, cell) = (9, 5, 12, 1e-4);
+        let mats: Vec<_> = ["Al", "PMMA", "SLG"]
+            .iter()
+            .map(|n| builtin(n).unwrap())
+            .collect();
+        let zm: Vec<ZoneMaterial> = mats
+            .iter()
+            .map(|m| ZoneMaterial::new(m.eos, m.shear_modulus_pa, m.strength, -m.spall_pa))
+            .collect();
+        let rho0: Vec<f64> = mats.iter().map(|m| m.eos.rho0_kgpm3).collect();
+        let target: Vec<u16> = (0..nx * nyt)
+            .map(|k| if k % nx == 4 || k % 7 == 0 { 2 } else { 1 })
+            .collect();
+        let mut mesh = Mesh::new(nx, nyf, nyt, cell, true, 0, &target, &rho0, 800.0);
+        let ph = Physics {
+            cq: 1.5,
+            cl: 0.1,
+            hourglass: 0.1,
+            cfl: 0.5,
+        };
+        let mut rate = 0.0f64;
+        for z in mesh.zones.iter_mut() {
+            rate = rate.max(step::init_zone(z, &zm[z.mat as usize], &ph, cell));
+        }
+        let mut s = Steps {
+            prev: 0.0,
+            next: 0.0,
+        };
+        for _ in 0..40 {
+            s.next = ph.cfl / rate;
+            rate = sweep(&mut mesh, starts, s, true, &zm, &ph).unwrap().1;
+            s.prev = s.next;
+        }
+        mesh
+    }
+
+    #[test]
+    fn results_do_not_depend_on_the_blocks() {
+        let l = Layout {
+            nx: 9,
+            nyf: 5,
+            nyt: 12,
+            periodic: true,
+        };
+        let coarse = run(&[0, 5]);
+        let every_row: Vec<usize> = (0..l.nzrows()).collect();
+        let fine = run(&every_row);
+        let mixed = run(&block_starts(&l, 3));
+        for other in [&fine, &mixed] {
+            for (a, b) in coarse.nodes.iter().zip(&other.nodes) {
+                assert_eq!((a.x, a.y, a.vx, a.vy), (b.x, b.y, b.vx, b.vy));
+            }
+            for (a, b) in coarse.zones.iter().zip(&other.zones) {
+                assert_eq!((a.e, a.p, a.sxx, a.sxy), (b.e, b.p, b.sxx, b.sxy));
+            }
+        }
+        // The shock has entered the target: the test compares moving material.
+        let moving = coarse
+            .nodes
+            .iter()
+            .filter(|n| n.vy > 1.0 && n.y > 0.0)
+            .count();
+        assert!(moving > 9, "{moving}");
+    }
+}

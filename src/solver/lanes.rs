@@ -12,6 +12,21 @@ use std::ops::{Add, Div, Mul, Neg, Sub};
 /// Zones per kernel call.
 pub const LANES: usize = 4;
 
+const _: () = assert!(LANES == 4, "`each` spells out four lanes");
+
+/// `[f(0), f(1), f(2), f(3)]`: one value per lane, spelled out so it is always inlined
+/// (`std::array::from_fn` is not, inside a `target_feature` function).
+#[inline(always)]
+pub fn each<T>(mut f: impl FnMut(usize) -> T) -> [T; LANES] {
+    [f(0), f(1), f(2), f(3)]
+}
+
+/// `[f(0), f(1), f(2), f(3)]` over a zone's four corners, always inlined.
+#[inline(always)]
+pub fn corners4<T>(mut f: impl FnMut(usize) -> T) -> [T; 4] {
+    [f(0), f(1), f(2), f(3)]
+}
+
 /// One `f64` per lane.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct V(pub [f64; LANES]);
@@ -29,22 +44,22 @@ impl V {
     /// Lane `k` from `f(k)`.
     #[inline(always)]
     pub fn from_fn(f: impl FnMut(usize) -> f64) -> V {
-        V(std::array::from_fn(f))
+        V(each(f))
     }
 
     #[inline(always)]
     fn map(self, f: impl Fn(f64) -> f64) -> V {
-        V(std::array::from_fn(|k| f(self.0[k])))
+        V(each(|k| f(self.0[k])))
     }
 
     #[inline(always)]
     fn zip(self, o: V, f: impl Fn(f64, f64) -> f64) -> V {
-        V(std::array::from_fn(|k| f(self.0[k], o.0[k])))
+        V(each(|k| f(self.0[k], o.0[k])))
     }
 
     #[inline(always)]
     fn test(self, o: V, f: impl Fn(f64, f64) -> bool) -> Mask {
-        std::array::from_fn(|k| f(self.0[k], o.0[k]))
+        each(|k| f(self.0[k], o.0[k]))
     }
 
     /// Square root per lane.
@@ -68,7 +83,7 @@ impl V {
     /// `a` where `m`, else `b`.
     #[inline(always)]
     pub fn select(m: Mask, a: V, b: V) -> V {
-        V(std::array::from_fn(|k| if m[k] { a.0[k] } else { b.0[k] }))
+        V(each(|k| if m[k] { a.0[k] } else { b.0[k] }))
     }
 
     /// `self < o` per lane.

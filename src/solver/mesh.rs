@@ -60,6 +60,9 @@ pub struct Zone {
     pub sxy: f64,
     /// Equivalent plastic strain.
     pub eps_p: f64,
+    /// `eps_p^n` of the material's hardening law, kept incrementally
+    /// ([`super::material::strength::HardeningLaw::advance_pow`]).
+    pub eps_pow_n: f64,
     /// Log plastic strain rate of the last plastic step relative to the strength
     /// model's reference rate, the radial return's warm start
     /// ([`super::material::strength::ReturnMap::log_rate`]).

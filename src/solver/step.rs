@@ -31,8 +31,8 @@
 //! - Time step: `dt = cfl · l_min / (β + sqrt(β² + c²))`, `β = Cl c + 2 Cq² l |d|`,
 //!   `l_min = A / longest diagonal`, `c² = c_bulk² + 4G/3ρ` (Wilkins 1964).
 
-use super::lanes::{Mask, LANES, V};
-use super::material::strength::WarmStart;
+use super::lanes::{corners4, each, Mask, LANES, V};
+use super::material::strength::{HardeningLaw, WarmStart};
 use super::material::{EosKernel, MieGruneisen, StrengthModel};
 use super::mesh::{Layout, Node, Zone};
 
@@ -55,6 +55,8 @@ pub struct ZoneMaterial {
     /// Square of the lowest flow stress the model can give: a trial stress below it is
     /// elastic, decided without a square root.
     pub elastic_limit_sq: f64,
+    /// The strength model's hardening law.
+    pub hardening: HardeningLaw,
 }
 
 impl ZoneMaterial {
@@ -69,6 +71,7 @@ impl ZoneMaterial {
             eos_kernel: eos.kernel(),
             g4_3: 4.0 / 3.0 * g,
             elastic_limit_sq: floor * floor,
+            hardening: strength.hardening_law(),
         }
     }
 }
@@ -203,7 +206,7 @@ pub struct Corners {
 impl Corners {
     /// The corners of zones `i0 .. i0 + n` of a row between node rows `top` and `bot`;
     /// lanes past `n` repeat the last zone.
-    #[inline]
+    #[inline(always)]
     pub fn of_row(top: &[Node], bot: &[Node], i0: usize, n: usize) -> Corners {
         let node = |k: usize, a: usize| {
             let i = i0 + k.min(n - 1);
@@ -215,10 +218,10 @@ impl Corners {
             }
         };
         Corners {
-            x: std::array::from_fn(|a| V::from_fn(|k| node(k, a).x)),
-            y: std::array::from_fn(|a| V::from_fn(|k| node(k, a).y)),
-            vx: std::array::from_fn(|a| V::from_fn(|k| node(k, a).vx)),
-            vy: std::array::from_fn(|a| V::from_fn(|k| node(k, a).vy)),
+            x: corners4(|a| V::from_fn(|k| node(k, a).x)),
+            y: corners4(|a| V::from_fn(|k| node(k, a).y)),
+            vx: corners4(|a| V::from_fn(|k| node(k, a).vx)),
+            vy: corners4(|a| V::from_fn(|k| node(k, a).vy)),
         }
     }
 
@@ -275,7 +278,7 @@ pub fn update_zone(
 /// long-latency operations: the inverse mass is stored, density and specific volume
 /// come from the area by multiplication, the EOS costs one division, the elastic test
 /// compares squares, and the time-step limit is a rate.
-#[inline]
+#[inline(always)]
 #[allow(clippy::needless_range_loop)]
 pub fn update_zones(
     zones: &mut [Zone],
@@ -288,15 +291,15 @@ pub fn update_zones(
     debug_assert!(n >= 1);
     let zero = V::splat(0.0);
     // Lane k reads zone min(k, n − 1).
-    let zs: [&Zone; LANES] = std::array::from_fn(|k| &zones[k.min(n - 1)]);
-    let mk: [&ZoneMaterial; LANES] = std::array::from_fn(|k| &mats[zs[k].mat as usize]);
+    let zs: [&Zone; LANES] = each(|k| &zones[k.min(n - 1)]);
+    let mk: [&ZoneMaterial; LANES] = each(|k| &mats[zs[k].mat as usize]);
     let zv = |f: fn(&Zone) -> f64| V::from_fn(|k| f(zs[k]));
     let mv = |f: fn(&ZoneMaterial) -> f64| V::from_fn(|k| f(mk[k]));
 
     // Mid-step geometry and velocity gradient.
     let half_dt = 0.5 * dt;
-    let xm: [V; 4] = std::array::from_fn(|a| c.x[a] - half_dt * c.vx[a]);
-    let ym: [V; 4] = std::array::from_fn(|a| c.y[a] - half_dt * c.vy[a]);
+    let xm: [V; 4] = corners4(|a| c.x[a] - half_dt * c.vx[a]);
+    let ym: [V; 4] = corners4(|a| c.y[a] - half_dt * c.vy[a]);
     let (bxm, bym, am) = bmatrix(&xm, &ym);
     let inv = 1.0 / am;
     let (mut l0, mut l1, mut l2, mut l3) = (zero, zero, zero, zero);
@@ -338,6 +341,7 @@ pub fn update_zones(
     let has_g = g.gt(zero);
     let plastic = j2.gt(mv(|m| m.elastic_limit_sq));
     let mut eps_p = zv(|z| z.eps_p);
+    let mut eps_pow = zv(|z| z.eps_pow_n);
     let mut log_rate = zv(|z| z.log_rate_p);
     let mut rate_ratio = zv(|z| z.rate_ratio_p);
     let mut factor = V::splat(1.0);
@@ -351,10 +355,9 @@ pub fn update_zones(
             log_rate: log_rate.0[k],
             rate_ratio: rate_ratio.0[k],
         };
-        match mk[k]
-            .strength
-            .return_map_from(seq, eps_p.0[k], g.0[k], dt, warm)
-        {
+        let law = &mk[k].hardening;
+        let h = law.stress(eps_p.0[k], eps_pow.0[k]);
+        match mk[k].strength.return_map_hardened(seq, h, g.0[k], dt, warm) {
             None => not_converged[k] = true,
             Some(rm) => {
                 if rm.rate_ratio > 0.0 {
@@ -364,6 +367,7 @@ pub fn update_zones(
                 }
                 if rm.dep > 0.0 {
                     factor.0[k] = ((seq - 3.0 * g.0[k] * rm.dep) / seq).max(0.0);
+                    eps_pow.0[k] = law.advance_pow(eps_p.0[k], eps_pow.0[k], rm.dep);
                     eps_p.0[k] += rm.dep;
                 }
             }
@@ -425,15 +429,15 @@ pub fn update_zones(
     // Corner forces for the next node update: stress part.
     let pq = p + q;
     let (txx, tyy, txy) = (sxx - pq, syy - pq, sxy);
-    let mut fx: [V; 4] = std::array::from_fn(|a| -(txx * bx[a] + txy * by[a]));
-    let mut fy: [V; 4] = std::array::from_fn(|a| -(txy * bx[a] + tyy * by[a]));
+    let mut fx: [V; 4] = corners4(|a| -(txx * bx[a] + txy * by[a]));
+    let mut fy: [V; 4] = corners4(|a| -(txy * bx[a] + tyy * by[a]));
     // Hourglass part (viscous Flanagan–Belytschko).
     let mut hg_power = zero;
     if ph.hourglass > 0.0 {
         const GAMMA: [f64; 4] = [1.0, -1.0, 1.0, -1.0];
         let gx = c.x[0] - c.x[1] + c.x[2] - c.x[3];
         let gy = c.y[0] - c.y[1] + c.y[2] - c.y[3];
-        let gam: [V; 4] = std::array::from_fn(|a| GAMMA[a] - (gx * bx[a] + gy * by[a]) * ia);
+        let gam: [V; 4] = corners4(|a| GAMMA[a] - (gx * bx[a] + gy * by[a]) * ia);
         let (mut qx, mut qy) = (zero, zero);
         for a in 0..4 {
             qx = qx + gam[a] * c.vx[a];
@@ -496,6 +500,7 @@ pub fn update_zones(
         z.syy = syy.0[k];
         z.sxy = sxy.0[k];
         z.eps_p = eps_p.0[k];
+        z.eps_pow_n = eps_pow.0[k];
         z.log_rate_p = log_rate.0[k];
         z.rate_ratio_p = rate_ratio.0[k];
         z.c = cs.0[k];
@@ -509,7 +514,44 @@ pub fn update_zones(
 /// Update one row of zones between node rows `top` and `bot` (positions at `n+1`,
 /// velocities at `n+½`), [`LANES`] zones per call of [`update_zones`]. Returns the
 /// largest signal rate of the row, or the column and reason of the first failing zone.
+///
+/// On x86-64 processors with AVX2 the same code runs compiled for 256-bit vectors
+/// (one register holds the four lanes). Rust never contracts `a·b + c` into a fused
+/// multiply-add on its own, and division and square root are correctly rounded, so both
+/// builds give bit-identical results.
 pub fn update_row(
+    row: &mut [Zone],
+    top: &[Node],
+    bot: &[Node],
+    dt: f64,
+    mats: &[ZoneMaterial],
+    ph: &Physics,
+) -> Result<f64, (usize, ZoneFailure)> {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: `update_row_avx2` only requires AVX2, which this processor has
+        // (checked just above).
+        return unsafe { update_row_avx2(row, top, bot, dt, mats, ph) };
+    }
+    update_row_lanes(row, top, bot, dt, mats, ph)
+}
+
+/// [`update_row_lanes`] compiled with AVX2 enabled.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn update_row_avx2(
+    row: &mut [Zone],
+    top: &[Node],
+    bot: &[Node],
+    dt: f64,
+    mats: &[ZoneMaterial],
+    ph: &Physics,
+) -> Result<f64, (usize, ZoneFailure)> {
+    update_row_lanes(row, top, bot, dt, mats, ph)
+}
+
+#[inline(always)]
+fn update_row_lanes(
     row: &mut [Zone],
     top: &[Node],
     bot: &[Node],
@@ -674,6 +716,76 @@ mod tests {
         // Energy: the work −σ_yy dε per unit volume, to second order.
         let work = 0.5 * (-syy) * 1e-3 / m.eos.rho0_kgpm3;
         assert!((zz.e - work).abs() / work < 1e-2, "{} vs {work}", zz.e);
+    }
+
+    #[test]
+    fn vector_builds_agree_bitwise() {
+        // A row of 7 zones (one partial lane group) in a compressing, shearing, rotating
+        // motion, strong enough to flow plastically: the AVX2 build and the generic
+        // build must give the same bits (on a processor without AVX2 both are generic).
+        let m = pmma();
+        let h = 1e-4;
+        let nx = 7;
+        let top: Vec<Node> = (0..=nx)
+            .map(|i| Node {
+                x: i as f64 * h + 2e-7 * (i * i) as f64,
+                y: 3e-7 * i as f64,
+                vx: 40.0 * (i as f64).sin(),
+                vy: 300.0 + 25.0 * i as f64,
+                ..Default::default()
+            })
+            .collect();
+        let bot: Vec<Node> = (0..=nx)
+            .map(|i| Node {
+                x: i as f64 * h,
+                y: h,
+                vx: -10.0 * i as f64,
+                vy: 0.0,
+                ..Default::default()
+            })
+            .collect();
+        let mut row: Vec<Zone> = (0..nx).map(|_| zone_at_rest(h, &m)).collect();
+        for z in row.iter_mut() {
+            z.sxy = 300e6;
+        }
+        let mut a = row.clone();
+        let ra = update_row_lanes(&mut a, &top, &bot, 1e-8, &[m], &PH).unwrap();
+        assert!(
+            a.iter().any(|z| z.eps_p > 0.0),
+            "the test must exercise plasticity"
+        );
+        let mut b = row.clone();
+        let rb = update_row(&mut b, &top, &bot, 1e-8, &[m], &PH).unwrap();
+        assert_eq!(ra.to_bits(), rb.to_bits());
+        for (za, zb) in a.iter().zip(&b) {
+            let bits = |z: &Zone| {
+                [
+                    z.e, z.p, z.q, z.sxx, z.syy, z.sxy, z.eps_p, z.c, z.fx[2], z.fy[1],
+                ]
+                .map(f64::to_bits)
+            };
+            assert_eq!(bits(za), bits(zb));
+        }
+        // And lane-wise the same as one zone at a time.
+        for (i, za) in a.iter().enumerate() {
+            let mut z = row[i];
+            let c = [&top[i], &top[i + 1], &bot[i + 1], &bot[i]];
+            update_zone(
+                &mut z,
+                c.map(|n| n.x),
+                c.map(|n| n.y),
+                c.map(|n| n.vx),
+                c.map(|n| n.vy),
+                1e-8,
+                &m,
+                &PH,
+            )
+            .unwrap();
+            assert_eq!(
+                (z.e.to_bits(), z.sxy.to_bits()),
+                (za.e.to_bits(), za.sxy.to_bits())
+            );
+        }
     }
 
     #[test]

@@ -93,6 +93,55 @@ impl ReturnMap {
     }
 }
 
+/// A strain-hardening law `A + B εp^n`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HardeningLaw {
+    /// A (Pa).
+    pub a_pa: f64,
+    /// B (Pa).
+    pub b_pa: f64,
+    /// n.
+    pub n: f64,
+}
+
+/// Relative plastic-strain increment below which [`HardeningLaw::advance_pow`] updates
+/// `εp^n` by its binomial series to `x⁴`: the first omitted term, `C(n,5) x⁵`, is below
+/// `1e-11` of it for `0 < n ≤ 1` (`|C(n,5)| ≤ 0.04`), so even ten thousand such steps
+/// in one zone stay within `1e-7` of the exact power.
+const SERIES_INCREMENT: f64 = 1e-2;
+
+impl HardeningLaw {
+    /// `A + B εp^n` from `eps_pow = εp^n` (A alone at εp = 0 or without hardening, as
+    /// [`StrengthModel::flow_stress`]).
+    #[inline]
+    pub fn stress(&self, eps_p: f64, eps_pow: f64) -> f64 {
+        if self.b_pa == 0.0 || eps_p <= 0.0 {
+            self.a_pa
+        } else {
+            self.a_pa + self.b_pa * eps_pow
+        }
+    }
+
+    /// `(εp + Δ)^n` from `eps_pow = εp^n`: for `Δ < 10⁻² εp` by the binomial series
+    /// `εp^n Σ_{k≤4} C(n,k) x^k`, `x = Δ/εp` (a zone flowing steadily behind a shock
+    /// takes many such steps, and this saves a `pow` in each), else directly. 0 without
+    /// hardening.
+    #[inline]
+    pub fn advance_pow(&self, eps_p: f64, eps_pow: f64, dep: f64) -> f64 {
+        if self.b_pa == 0.0 {
+            0.0
+        } else if eps_p > 0.0 && dep < SERIES_INCREMENT * eps_p {
+            let x = dep / eps_p;
+            let n = self.n;
+            let t3 = 1.0 + 0.25 * (n - 3.0) * x;
+            let t2 = 1.0 + (n - 2.0) / 3.0 * x * t3;
+            eps_pow * (1.0 + n * x * (1.0 + 0.5 * (n - 1.0) * x * t2))
+        } else {
+            (eps_p + dep).powf(self.n)
+        }
+    }
+}
+
 /// Newton step in ξ below which the iteration stops: the error after it is of order
 /// its square, ~1e-10 in ξ, i.e. a relative error of 1e-10 in `Δεp`.
 const FINAL_STEP: f64 = 1e-5;
@@ -168,6 +217,25 @@ impl StrengthModel {
         }
     }
 
+    /// The strain-hardening law `A + B εp^n` of the model (`B = 0` for elastic–perfectly
+    /// plastic and `None`).
+    pub fn hardening_law(&self) -> HardeningLaw {
+        match *self {
+            StrengthModel::None => HardeningLaw {
+                a_pa: 0.0,
+                b_pa: 0.0,
+                n: 1.0,
+            },
+            StrengthModel::ElasticPerfectlyPlastic { yield_pa } => HardeningLaw {
+                a_pa: yield_pa,
+                b_pa: 0.0,
+                n: 1.0,
+            },
+            StrengthModel::JohnsonCook { a_pa, b_pa, n, .. }
+            | StrengthModel::CowperSymonds { a_pa, b_pa, n, .. } => HardeningLaw { a_pa, b_pa, n },
+        }
+    }
+
     /// Strain hardening `A + B εp^n` (the flow stress at a quasi-static rate).
     #[inline]
     fn hardening(&self, eps_p: f64) -> f64 {
@@ -214,6 +282,20 @@ impl StrengthModel {
         dt: f64,
         warm: WarmStart,
     ) -> Option<ReturnMap> {
+        self.return_map_hardened(seq_trial, self.hardening(eps_p), g, dt, warm)
+    }
+
+    /// [`StrengthModel::return_map_from`] given the strain hardening `h = A + B εp^n`
+    /// at the start of the step (the zone kernel keeps `εp^n` per zone, see
+    /// [`HardeningLaw::advance_pow`]).
+    pub fn return_map_hardened(
+        &self,
+        seq_trial: f64,
+        h: f64,
+        g: f64,
+        dt: f64,
+        warm: WarmStart,
+    ) -> Option<ReturnMap> {
         const ELASTIC: ReturnMap = ReturnMap {
             dep: 0.0,
             log_rate: f64::NAN,
@@ -227,7 +309,6 @@ impl StrengthModel {
         {
             return Some(ELASTIC);
         }
-        let h = self.hardening(eps_p);
         if seq_trial <= h {
             return Some(ELASTIC);
         }
@@ -518,6 +599,42 @@ mod tests {
             let cold = m.return_map(trial * 1.01, eps, g, dt).unwrap();
             assert!((near.dep - cold.dep).abs() <= 1e-8 * cold.dep);
         }
+    }
+
+    #[test]
+    fn hardening_power_kept_incrementally_matches_pow() {
+        // PMMA's n = 0.4: 2000 small increments (series), then large ones (pow).
+        // Per series step the omitted term is C(0.4, 5) x⁵ ≈ 0.03 x⁵; at x = 1e-4 that
+        // is rounding, so after 2000 steps the power must agree to 1e-12.
+        let law = StrengthModel::JohnsonCook {
+            a_pa: 357e6,
+            b_pa: 90e6,
+            n: 0.40,
+            c: 0.077,
+            ref_rate_per_s: 1.0,
+        }
+        .hardening_law();
+        let (mut eps, mut pow) = (0.0f64, 0.0f64);
+        for k in 0..2100 {
+            let dep = if k < 2000 { 1e-4 * eps.max(1e-3) } else { 0.01 };
+            if k == 0 {
+                pow = law.advance_pow(eps, pow, 1e-3);
+                eps = 1e-3;
+                continue;
+            }
+            pow = law.advance_pow(eps, pow, dep);
+            eps += dep;
+            assert!(
+                (pow - eps.powf(0.4)).abs() < 1e-12 * eps.powf(0.4),
+                "step {k}"
+            );
+        }
+        assert!((law.stress(eps, pow) - (357e6 + 90e6 * eps.powf(0.4))).abs() < 1e-3);
+        // At the series' limit, x just below 1e-2, one step is within 0.03·1e-10.
+        let (e0, x) = (0.05f64, 0.0099);
+        let one = law.advance_pow(e0, e0.powf(0.4), x * e0);
+        let exact = (e0 * (1.0 + x)).powf(0.4);
+        assert!((one - exact).abs() < 4e-12 * exact, "{one} vs {exact}");
     }
 
     #[test]

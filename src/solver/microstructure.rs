@@ -175,28 +175,35 @@ impl Inclusions {
     /// Assign `nx × ny` square zones of side `cell_m` (row-major, y rows from the impact
     /// face): `true` where the zone is inclusion. Returns the mask and the achieved fraction.
     pub fn zone_mask(&self, nx: usize, ny: usize, cell_m: f64) -> (Vec<bool>, f64) {
+        use rayon::prelude::*;
         let grid = Grid::new(self);
         let mut mask = vec![false; nx * ny];
-        let mut count = 0usize;
         let half = SUBSAMPLES * SUBSAMPLES / 2;
-        for j in 0..ny {
-            for i in 0..nx {
-                let mut inside = 0;
-                for sj in 0..SUBSAMPLES {
-                    for si in 0..SUBSAMPLES {
-                        let x = (i as f64 + (si as f64 + 0.5) / SUBSAMPLES as f64) * cell_m;
-                        let y = (j as f64 + (sj as f64 + 0.5) / SUBSAMPLES as f64) * cell_m;
-                        if self.contains(&grid, x, y) {
-                            inside += 1;
+        // Rows in parallel (the run's pool); each zone's decision is independent.
+        let count: usize = mask
+            .par_chunks_mut(nx.max(1))
+            .enumerate()
+            .map(|(j, row)| {
+                let mut count = 0usize;
+                for (i, m) in row.iter_mut().enumerate() {
+                    let mut inside = 0;
+                    for sj in 0..SUBSAMPLES {
+                        for si in 0..SUBSAMPLES {
+                            let x = (i as f64 + (si as f64 + 0.5) / SUBSAMPLES as f64) * cell_m;
+                            let y = (j as f64 + (sj as f64 + 0.5) / SUBSAMPLES as f64) * cell_m;
+                            if self.contains(&grid, x, y) {
+                                inside += 1;
+                            }
                         }
                     }
+                    if inside > half || (inside == half && (i + j) % 2 == 0) {
+                        *m = true;
+                        count += 1;
+                    }
                 }
-                if inside > half || (inside == half && (i + j) % 2 == 0) {
-                    mask[j * nx + i] = true;
-                    count += 1;
-                }
-            }
-        }
+                count
+            })
+            .sum();
         (mask, count as f64 / (nx * ny).max(1) as f64)
     }
 }

@@ -7,6 +7,8 @@
 //! - [`microstructure`]: random sequential addition of circles, zone assignment.
 //! - [`mesh`]: the staggered structured mesh.
 //! - [`step`]: the zone and node updates.
+//! - [`lanes`]: the four-lane `f64` bundle the zone kernel computes with.
+//! - [`sweep`]: one fused node + zone pass per step, in parallel row blocks.
 //! - [`boundary`]: flyer–target interface, free and lateral boundaries.
 //! - [`output`]: the results written by `shockdic simulate`.
 //!
@@ -16,7 +18,9 @@
 //! the impact (the flyer moves in +y; the target spans `0 ≤ y ≤ thickness` and its rear
 //! face at `y = thickness` is the free surface, whose normal velocity is `+v_y`).
 //! t = 0 is flyer–target contact. Every run is independent of the thread count: each
-//! node gathers its force from the zones in a fixed order, so results are bitwise equal.
+//! node gathers its force from the zones in a fixed order and each zone's arithmetic does
+//! not depend on its neighbours in the kernel's lanes or on the row blocks, so results
+//! are bitwise equal.
 
 pub mod boundary;
 pub mod lanes;

@@ -294,7 +294,15 @@ pub fn update_zones(
     let zs: [&Zone; LANES] = each(|k| &zones[k.min(n - 1)]);
     let mk: [&ZoneMaterial; LANES] = each(|k| &mats[zs[k].mat as usize]);
     let zv = |f: fn(&Zone) -> f64| V::from_fn(|k| f(zs[k]));
-    let mv = |f: fn(&ZoneMaterial) -> f64| V::from_fn(|k| f(mk[k]));
+    // Material constants per lane: broadcast when the lanes share a material (the rule).
+    let same = mk.iter().all(|m| std::ptr::eq(*m, mk[0]));
+    let mv = |f: fn(&ZoneMaterial) -> f64| {
+        if same {
+            V::splat(f(mk[0]))
+        } else {
+            V::from_fn(|k| f(mk[k]))
+        }
+    };
 
     // Mid-step geometry and velocity gradient.
     let half_dt = 0.5 * dt;
@@ -464,7 +472,14 @@ pub fn update_zones(
         syy.finite(),
         sxy.finite(),
     ];
-    for k in 0..n {
+    let all = |m: Mask| m.iter().all(|&b| b);
+    let fine = all(am_ok)
+        && all(an_ok)
+        && all(eos_ok)
+        && !tangle.iter().any(|&b| b)
+        && !not_converged.iter().any(|&b| b)
+        && finite.iter().all(|&f| all(f));
+    for k in 0..if fine { 0 } else { n } {
         let reason = if !am_ok[k] {
             Some(if am.0[k].is_finite() {
                 ZoneFailure::Inverted

@@ -114,23 +114,34 @@ impl ZoneFailure {
     }
 }
 
-/// Single-point gradient operator of a quadrilateral, lane-wise: `(b_x, b_y, A)`.
-#[inline(always)]
-fn bmatrix(x: &[V; 4], y: &[V; 4]) -> ([V; 4], [V; 4], V) {
-    let bx = [
-        0.5 * (y[1] - y[3]),
-        0.5 * (y[2] - y[0]),
-        0.5 * (y[3] - y[1]),
-        0.5 * (y[0] - y[2]),
-    ];
-    let by = [
-        0.5 * (x[3] - x[1]),
-        0.5 * (x[0] - x[2]),
-        0.5 * (x[1] - x[3]),
-        0.5 * (x[2] - x[0]),
-    ];
-    let a = bx[0] * x[0] + bx[1] * x[1] + bx[2] * x[2] + bx[3] * x[3];
-    (bx, by, a)
+/// The single-point gradient operator of a quadrilateral, lane-wise, by its four
+/// distinct entries: `b_x = [β0, β1, −β0, −β1]`, `b_y = [γ0, γ1, −γ0, −γ1]` with
+/// `β0 = ½(y1 − y3)`, `β1 = ½(y2 − y0)`, `γ0 = ½(x3 − x1)`, `γ1 = ½(x0 − x2)` (the
+/// operator of the module docs: opposite corners carry opposite entries).
+#[derive(Clone, Copy)]
+struct Quad {
+    b0: V,
+    b1: V,
+    g0: V,
+    g1: V,
+}
+
+impl Quad {
+    #[inline(always)]
+    fn of(x: &[V; 4], y: &[V; 4]) -> Quad {
+        Quad {
+            b0: 0.5 * (y[1] - y[3]),
+            b1: 0.5 * (y[2] - y[0]),
+            g0: 0.5 * (x[3] - x[1]),
+            g1: 0.5 * (x[0] - x[2]),
+        }
+    }
+
+    /// `A = Σ b_x x = 2(β0 γ1 − β1 γ0)` (half the cross product of the diagonals).
+    #[inline(always)]
+    fn area(&self) -> V {
+        2.0 * (self.b0 * self.g1 - self.b1 * self.g0)
+    }
 }
 
 /// A quadrilateral is accepted while it is simple: at most one re-entrant corner (a
@@ -304,27 +315,33 @@ pub fn update_zones(
         }
     };
 
-    // Mid-step geometry and velocity gradient.
-    let half_dt = 0.5 * dt;
-    let xm: [V; 4] = corners4(|a| c.x[a] - half_dt * c.vx[a]);
-    let ym: [V; 4] = corners4(|a| c.y[a] - half_dt * c.vy[a]);
-    let (bxm, bym, am) = bmatrix(&xm, &ym);
+    // Geometry at n+1 and at the mid-step (x − ½dt v, whose operator entries follow from
+    // the velocity differences across the diagonals), and the velocity gradient.
+    let dvx02 = c.vx[0] - c.vx[2];
+    let dvx13 = c.vx[1] - c.vx[3];
+    let dvy02 = c.vy[0] - c.vy[2];
+    let dvy13 = c.vy[1] - c.vy[3];
+    let qn = Quad::of(&c.x, &c.y);
+    let qdt = 0.25 * dt;
+    let qm = Quad {
+        b0: qn.b0 - qdt * dvy13,
+        b1: qn.b1 + qdt * dvy02,
+        g0: qn.g0 + qdt * dvx13,
+        g1: qn.g1 - qdt * dvx02,
+    };
+    let am = qm.area();
     let inv = 1.0 / am;
-    let (mut l0, mut l1, mut l2, mut l3) = (zero, zero, zero, zero);
-    for a in 0..4 {
-        l0 = l0 + c.vx[a] * bxm[a];
-        l1 = l1 + c.vx[a] * bym[a];
-        l2 = l2 + c.vy[a] * bxm[a];
-        l3 = l3 + c.vy[a] * bym[a];
-    }
+    // Σ_a v_a b_a over the corners, with opposite corners' entries opposite.
+    let l0 = qm.b0 * dvx02 + qm.b1 * dvx13; // ∂vx/∂x · A
+    let l1 = qm.g0 * dvx02 + qm.g1 * dvx13; // ∂vx/∂y · A
+    let l2 = qm.b0 * dvy02 + qm.b1 * dvy13; // ∂vy/∂x · A
+    let l3 = qm.g0 * dvy02 + qm.g1 * dvy13; // ∂vy/∂y · A
     let (dxx, dyy) = (l0 * inv, l3 * inv);
     let dxy = 0.5 * (l1 + l2) * inv;
     let w = 0.5 * (l1 - l2) * inv;
     let d = dxx + dyy;
     let dneg = d.min(zero); // compression part of the divergence
-
-    // New geometry.
-    let (bx, by, an) = bmatrix(&c.x, &c.y);
+    let an = qn.area();
     let tangle = tangled(&c.x, &c.y);
     let mass = zv(|z| z.mass);
     let inv_mass = zv(|z| z.inv_mass);
@@ -427,34 +444,37 @@ pub fn update_zones(
     let cs = c2.sqrt();
     let ln_ = an.sqrt();
     let beta = ph.cl * cs + 2.0 * ph.cq * ph.cq * ln_ * (-dneg);
-    let dx13 = c.x[2] - c.x[0];
-    let dy13 = c.y[2] - c.y[0];
-    let dx24 = c.x[3] - c.x[1];
-    let dy24 = c.y[3] - c.y[1];
-    let diag2 = (dx13 * dx13 + dy13 * dy13).max(dx24 * dx24 + dy24 * dy24);
-    let rate = (beta + (beta * beta + c2).sqrt()) * (diag2.sqrt() * ia);
+    // Longest diagonal² = 4 max(β1² + γ1², β0² + γ0²).
+    let half_diag2 = (qn.b1 * qn.b1 + qn.g1 * qn.g1).max(qn.b0 * qn.b0 + qn.g0 * qn.g0);
+    let rate = (beta + (beta * beta + c2).sqrt()) * (2.0 * half_diag2.sqrt() * ia);
 
-    // Corner forces for the next node update: stress part.
+    // Corner forces for the next node update, f_a = −σ·b_a: stress part (opposite
+    // corners opposite).
     let pq = p + q;
     let (txx, tyy, txy) = (sxx - pq, syy - pq, sxy);
-    let mut fx: [V; 4] = corners4(|a| -(txx * bx[a] + txy * by[a]));
-    let mut fy: [V; 4] = corners4(|a| -(txy * bx[a] + tyy * by[a]));
-    // Hourglass part (viscous Flanagan–Belytschko).
+    let fx0 = -(txx * qn.b0 + txy * qn.g0);
+    let fx1 = -(txx * qn.b1 + txy * qn.g1);
+    let fy0 = -(txy * qn.b0 + tyy * qn.g0);
+    let fy1 = -(txy * qn.b1 + tyy * qn.g1);
+    let mut fx = [fx0, fx1, -fx0, -fx1];
+    let mut fy = [fy0, fy1, -fy0, -fy1];
+    // Hourglass part (viscous Flanagan–Belytschko): γ = Γ − (Γ·x) b_x/A − (Γ·y) b_y/A
+    // = [1 − u0, −1 − u1, 1 + u0, −1 + u1] with u_a = (Γ·x β_a + Γ·y γ_a)/A.
     let mut hg_power = zero;
     if ph.hourglass > 0.0 {
-        const GAMMA: [f64; 4] = [1.0, -1.0, 1.0, -1.0];
         let gx = c.x[0] - c.x[1] + c.x[2] - c.x[3];
         let gy = c.y[0] - c.y[1] + c.y[2] - c.y[3];
-        let gam: [V; 4] = corners4(|a| GAMMA[a] - (gx * bx[a] + gy * by[a]) * ia);
-        let (mut qx, mut qy) = (zero, zero);
-        for a in 0..4 {
-            qx = qx + gam[a] * c.vx[a];
-            qy = qy + gam[a] * c.vy[a];
-        }
+        let u0 = (gx * qn.b0 + gy * qn.g0) * ia;
+        let u1 = (gx * qn.b1 + gy * qn.g1) * ia;
+        let gam = [1.0 - u0, -1.0 - u1, 1.0 + u0, -1.0 + u1];
+        // Σ γ_a v_a = Γ·v − u0 (v0 − v2) − u1 (v1 − v3).
+        let qx = c.vx[0] - c.vx[1] + c.vx[2] - c.vx[3] - u0 * dvx02 - u1 * dvx13;
+        let qy = c.vy[0] - c.vy[1] + c.vy[2] - c.vy[3] - u0 * dvy02 - u1 * dvy13;
         let coef = 0.25 * ph.hourglass * rho_new * cs * ln_;
+        let (cx, cy) = (coef * qx, coef * qy);
         for a in 0..4 {
-            fx[a] = fx[a] - coef * qx * gam[a];
-            fy[a] = fy[a] - coef * qy * gam[a];
+            fx[a] = fx[a] - cx * gam[a];
+            fy[a] = fy[a] - cy * gam[a];
         }
         hg_power = coef * (qx * qx + qy * qy);
     }

@@ -149,14 +149,19 @@ impl Quad {
 /// negative corner cross products mean a bow-tie (tangled) zone. Lane-wise.
 #[inline(always)]
 fn tangled(x: &[V; 4], y: &[V; 4]) -> Mask {
-    let mut bad = V::splat(0.0);
+    // Edges e_a = p_{a+1} − p_a; the corner-a cross product is e_a × (p_{a−1} − p_a)
+    // = e_{a−1} × e_a.
+    let ex = corners4(|a| x[(a + 1) % 4] - x[a]);
+    let ey = corners4(|a| y[(a + 1) % 4] - y[a]);
+    let mut bad = [0u8; LANES];
     for a in 0..4 {
-        let n = (a + 1) % 4;
         let p = (a + 3) % 4;
-        let cross = (x[n] - x[a]) * (y[p] - y[a]) - (y[n] - y[a]) * (x[p] - x[a]);
-        bad = bad + V::select(cross.le(V::splat(0.0)), V::splat(1.0), V::splat(0.0));
+        let cross = ex[p] * ey[a] - ey[p] * ex[a];
+        for (b, le) in bad.iter_mut().zip(cross.le(V::splat(0.0))) {
+            *b += u8::from(le);
+        }
     }
-    bad.gt(V::splat(1.0))
+    each(|k| bad[k] > 1)
 }
 
 /// Longitudinal sound speed `c` (with `c² = c_b² + 4G/3ρ`, `v = 1/ρ`) and the zone's

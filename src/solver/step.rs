@@ -676,12 +676,55 @@ pub fn advance_node(n: &mut Node, fx: f64, fy: f64, fix_x: bool, s: Steps) {
 
 /// Node update of one whole row that has no interface coupling (`zones` from zone row
 /// `zrow0` on).
+///
+/// The interior columns (both neighbouring zone columns present) take a branch-free
+/// path that sums the corner forces in the same order as [`gather`], so every node gets
+/// the same bits either way; the two edge columns go through [`gather`].
 pub fn node_row(l: &Layout, zones: &[Zone], zrow0: usize, r: usize, row: &mut [Node], s: Steps) {
-    let ncols = l.ncols();
-    for (i, n) in row.iter_mut().enumerate().take(ncols) {
-        let (fx, fy) = gather(l, zones, zrow0, r, i);
-        let fix_x = !l.periodic && (i == 0 || i == l.nx);
-        advance_node(n, fx, fy, fix_x, s);
+    let (nx, ncols) = (l.nx, l.ncols());
+    let zone_row =
+        |jz: Option<usize>| jz.map(|jz| &zones[(jz - zrow0) * nx..(jz - zrow0 + 1) * nx]);
+    let (below, above) = (zone_row(l.zone_below(r)), zone_row(l.zone_above(r)));
+    for i in [0, nx] {
+        if i < ncols {
+            let (fx, fy) = gather(l, zones, zrow0, r, i);
+            let fix_x = !l.periodic && (i == 0 || i == nx);
+            advance_node(&mut row[i], fx, fy, fix_x, s);
+        }
+    }
+    if nx < 2 {
+        return;
+    }
+    // Node i of the interior is corner 0 of zone i and corner 1 of zone i − 1 below it,
+    // corner 3 of zone i and corner 2 of zone i − 1 above it.
+    let interior = &mut row[1..nx];
+    match (below, above) {
+        (Some(b), Some(a)) => {
+            for (k, n) in interior.iter_mut().enumerate() {
+                let fx = 0.0 + b[k + 1].fx[0] + b[k].fx[1] + a[k + 1].fx[3] + a[k].fx[2];
+                let fy = 0.0 + b[k + 1].fy[0] + b[k].fy[1] + a[k + 1].fy[3] + a[k].fy[2];
+                advance_node(n, fx, fy, false, s);
+            }
+        }
+        (Some(b), None) => {
+            for (k, n) in interior.iter_mut().enumerate() {
+                let fx = 0.0 + b[k + 1].fx[0] + b[k].fx[1];
+                let fy = 0.0 + b[k + 1].fy[0] + b[k].fy[1];
+                advance_node(n, fx, fy, false, s);
+            }
+        }
+        (None, Some(a)) => {
+            for (k, n) in interior.iter_mut().enumerate() {
+                let fx = 0.0 + a[k + 1].fx[3] + a[k].fx[2];
+                let fy = 0.0 + a[k + 1].fy[3] + a[k].fy[2];
+                advance_node(n, fx, fy, false, s);
+            }
+        }
+        (None, None) => {
+            for n in interior.iter_mut() {
+                advance_node(n, 0.0, 0.0, false, s);
+            }
+        }
     }
 }
 
@@ -825,6 +868,55 @@ mod tests {
                 (z.e.to_bits(), z.sxy.to_bits()),
                 (za.e.to_bits(), za.sxy.to_bits())
             );
+        }
+    }
+
+    #[test]
+    fn node_row_fast_path_equals_gather() {
+        // Random corner forces on two zone rows; every node of the row between them
+        // must get exactly the bits of `gather` + `advance_node`.
+        let l = Layout {
+            nx: 6,
+            nyf: 2,
+            nyt: 3,
+            periodic: true,
+        };
+        let mut zones = vec![Zone::default(); l.nzrows() * l.nx];
+        for (k, z) in zones.iter_mut().enumerate() {
+            for a in 0..4 {
+                z.fx[a] = ((k * 7 + a * 3) as f64 * 0.37).sin() * 1e3;
+                z.fy[a] = ((k * 5 + a * 11) as f64 * 0.23).cos() * 1e3;
+            }
+        }
+        let s = Steps {
+            prev: 1e-9,
+            next: 1.1e-9,
+        };
+        for periodic in [true, false] {
+            let l = Layout { periodic, ..l };
+            for r in [0, 1, 4, l.nrows() - 1] {
+                let node = Node {
+                    x: 1e-4,
+                    y: 2e-4,
+                    vx: 3.0,
+                    vy: -4.0,
+                    mass: 2e-6,
+                    inv_mass: 5e5,
+                    ..Default::default()
+                };
+                let mut row = vec![node; l.ncols()];
+                node_row(&l, &zones, 0, r, &mut row, s);
+                for (i, n) in row.iter().enumerate() {
+                    let mut want = node;
+                    let (fx, fy) = gather(&l, &zones, 0, r, i);
+                    advance_node(&mut want, fx, fy, !periodic && (i == 0 || i == l.nx), s);
+                    assert_eq!(
+                        (n.vx.to_bits(), n.vy.to_bits(), n.x.to_bits()),
+                        (want.vx.to_bits(), want.vy.to_bits(), want.x.to_bits()),
+                        "row {r} column {i}"
+                    );
+                }
+            }
         }
     }
 

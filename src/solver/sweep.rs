@@ -8,10 +8,11 @@
 //! `jz + 1` advanced. So within a block of zone rows `[z0, z1)` the sweep is: for each
 //! `jz`, advance unit `jz + 1`, then update zone row `jz`. The first unit of every
 //! block reads the zone row above the block, so all block-start units are advanced
-//! first, in sequence; the interface unit is always a block start, so its bonding logic
-//! (which carries state across the row) runs there. A node row is read by the zone
-//! update right after it is written, while it is still in cache, and a step has one
-//! parallel region instead of two.
+//! first, in a short parallel phase of their own; the interface unit is always a block
+//! start, so its bonding logic (which carries state across the row) runs there. A node
+//! row is read by the zone update right after it is written, while it is still in
+//! cache. Blocks are small (about eight per thread) and taken one at a time, so the
+//! threads finish a step together.
 //!
 //! Every node and zone gets exactly the inputs and operations of the two-pass update,
 //! so results do not depend on the block partition or the number of threads.
@@ -23,7 +24,7 @@ use super::mesh::{Layout, Mesh, Node, Zone};
 use super::step::{self, Physics, Steps, ZoneFailure, ZoneMaterial};
 
 /// Zone rows per block, at least, so a block's work outweighs its scheduling.
-const MIN_BLOCK_ZONES: usize = 2048;
+const MIN_BLOCK_ZONES: usize = 1024;
 
 /// First node row of unit `u` and its number of rows.
 #[inline]
@@ -38,10 +39,10 @@ fn unit_rows(l: &Layout, u: usize) -> (usize, usize) {
 }
 
 /// Block starts (zone rows, ascending, beginning with 0 and including the interface
-/// unit `nyf`), for about `4 × threads` blocks.
+/// unit `nyf`), for about `8 × threads` blocks of at least 1024 zones.
 pub fn block_starts(l: &Layout, threads: usize) -> Vec<usize> {
     let nz = l.nzrows();
-    let per = (nz / (4 * threads.max(1)))
+    let per = (nz / (8 * threads.max(1)))
         .max(MIN_BLOCK_ZONES.div_ceil(l.nx.max(1)))
         .max(1);
     let mut starts: Vec<usize> = (0..nz).step_by(per).collect();
@@ -49,6 +50,16 @@ pub fn block_starts(l: &Layout, threads: usize) -> Vec<usize> {
     starts.sort_unstable();
     starts.dedup();
     starts
+}
+
+/// A block-start unit's rows during the first phase of a sweep.
+struct StartUnit<'a> {
+    /// Its node rows (two for the interface).
+    rows: &'a mut [Node],
+    /// First node row.
+    row: usize,
+    /// The interface's bonding state (the interface unit only).
+    bonded: Option<&'a mut Vec<bool>>,
 }
 
 /// A block's share of the mesh during a sweep.
@@ -149,44 +160,26 @@ pub fn sweep(
 ) -> Result<(f64, f64), (usize, usize, ZoneFailure)> {
     let l = mesh.layout;
     let (nx, ncols, nz) = (l.nx, l.ncols(), l.nzrows());
-    // Block-start units first, in sequence (they read the zone row above the block).
-    let mut lost = 0.0;
-    for &z0 in starts {
-        let (r, n) = unit_rows(&l, z0);
-        if n == 2 {
-            let (a, b) = mesh.nodes.split_at_mut((r + 1) * ncols);
-            lost += boundary::interface_rows(
-                &l,
-                &mesh.zones,
-                &mut a[r * ncols..],
-                &mut b[..ncols],
-                &mut mesh.bonded,
-                s,
-            );
-        } else {
-            step::node_row(
-                &l,
-                &mesh.zones,
-                0,
-                r,
-                &mut mesh.nodes[r * ncols..(r + 1) * ncols],
-                s,
-            );
-        }
-    }
+    let Mesh {
+        nodes,
+        zones,
+        bonded,
+        ..
+    } = mesh;
 
-    // Split nodes and zones into the blocks' pieces.
-    let mut blocks = Vec::with_capacity(starts.len());
-    let mut nodes_rest: &mut [Node] = &mut mesh.nodes;
-    let mut zones_rest: &mut [Zone] = &mut mesh.zones;
-    let mut row_at = 0usize; // first node row of `nodes_rest`
-    let mut tops: Vec<(&[Node], usize)> = Vec::with_capacity(starts.len());
+    // Split the nodes into the block-start units and the blocks' own rows.
+    let mut starts_units: Vec<StartUnit> = Vec::with_capacity(starts.len());
     let mut mids: Vec<(&mut [Node], usize)> = Vec::with_capacity(starts.len());
+    let mut nodes_rest: &mut [Node] = nodes;
+    let mut bonded = Some(bonded);
     for (b, &z0) in starts.iter().enumerate() {
         let (r0, n0) = unit_rows(&l, z0);
-        debug_assert_eq!(r0, row_at);
         let (top, rest) = std::mem::take(&mut nodes_rest).split_at_mut(n0 * ncols);
-        tops.push((&*top, r0));
+        starts_units.push(StartUnit {
+            rows: top,
+            row: r0,
+            bonded: if n0 == 2 { bonded.take() } else { None },
+        });
         let mid_row = r0 + n0;
         let mid_end = match starts.get(b + 1) {
             Some(&z1) => unit_rows(&l, z1).0,
@@ -195,8 +188,30 @@ pub fn sweep(
         let (mid, rest) = rest.split_at_mut((mid_end - mid_row) * ncols);
         mids.push((mid, mid_row));
         nodes_rest = rest;
-        row_at = mid_end;
     }
+
+    // Block-start units first (they read the zone row above their block), in
+    // parallel: each writes only its own rows, the interface unit its bonding state.
+    let all_zones: &[Zone] = zones;
+    let lost: f64 = starts_units
+        .par_iter_mut()
+        .with_max_len(1)
+        .map(|u| match u.bonded.as_mut() {
+            Some(bonded) => {
+                let (flyer, target) = u.rows.split_at_mut(ncols);
+                boundary::interface_rows(&l, all_zones, flyer, target, bonded, s)
+            }
+            None => {
+                step::node_row(&l, all_zones, 0, u.row, u.rows, s);
+                0.0
+            }
+        })
+        .sum();
+
+    // The blocks: own rows mutable, the start units on either side shared.
+    let tops: Vec<(&[Node], usize)> = starts_units.iter().map(|u| (&*u.rows, u.row)).collect();
+    let mut blocks = Vec::with_capacity(starts.len());
+    let mut zones_rest: &mut [Zone] = zones;
     for (b, ((mid, mid_row), &z0)) in mids.into_iter().zip(starts).enumerate() {
         let z1 = starts.get(b + 1).copied().unwrap_or(nz);
         let (zb, rest) = std::mem::take(&mut zones_rest).split_at_mut((z1 - z0) * nx);
@@ -218,6 +233,7 @@ pub fn sweep(
 
     let rate = blocks
         .par_iter_mut()
+        .with_max_len(1)
         .map(|blk| blk.sweep(&l, s, zones_too, mats, ph))
         .try_reduce(|| 0.0, |a, b| Ok(a.max(b)))?;
     Ok((lost, rate))

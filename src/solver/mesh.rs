@@ -12,8 +12,9 @@
 //! Zone corners are numbered counter-clockwise in (x, y): 0 = (i, top), 1 = (i+1, top),
 //! 2 = (i+1, bottom), 3 = (i, bottom), where "top" is the node row of smaller y.
 
-/// A mesh node.
+/// A mesh node (aligned to a cache line: it is exactly one).
 #[derive(Debug, Clone, Copy, Default)]
+#[repr(align(64))]
 pub struct Node {
     /// Position x (m).
     pub x: f64,
@@ -33,8 +34,11 @@ pub struct Node {
     pub inv_mass: f64,
 }
 
-/// A zone (quadrilateral element).
+/// A zone (quadrilateral element; aligned to cache lines, four per zone, so the
+/// threads' rows never share one and timings do not depend on where the allocator put
+/// the mesh).
 #[derive(Debug, Clone, Copy, Default)]
+#[repr(align(64))]
 pub struct Zone {
     /// Material index into the run's material table.
     pub mat: u16,

@@ -208,11 +208,16 @@ fn kinetic_and_momentum(mesh: &Mesh) -> (f64, f64) {
     (k, p)
 }
 
+/// Internal energy of the zones (J per unit depth).
+fn internal_energy(mesh: &Mesh) -> f64 {
+    mesh.zones.iter().map(|z| z.mass * z.e).sum()
+}
+
 fn energies(mesh: &Mesh) -> Energies {
     let (kinetic, momentum) = kinetic_and_momentum(mesh);
     Energies {
         kinetic,
-        internal: mesh.zones.iter().map(|z| z.mass * z.e).sum(),
+        internal: internal_energy(mesh),
         momentum,
     }
 }
@@ -432,11 +437,7 @@ fn run(
         let landing = !finished && rem <= base;
 
         // Outputs at t need the zones' state at t, which the sweep advances: keep it.
-        let internal_t = if out_now {
-            mesh.zones.iter().map(|z| z.mass * z.e).sum::<f64>()
-        } else {
-            0.0
-        };
+        let internal_t = if out_now { internal_energy(&mesh) } else { 0.0 };
         let mut snap_mesh = snap_now.then(|| mesh.clone());
 
         // Node update (momentum) and, unless finished, the zone update (stress,

@@ -104,6 +104,64 @@ impl V {
         self.test(o, |a, b| a <= b)
     }
 
+    /// Absolute value per lane.
+    #[inline(always)]
+    pub fn abs(self) -> V {
+        self.map(f64::abs)
+    }
+
+    /// `e^x` per lane, within two units in the last place (Cody–Waite reduction
+    /// `x = k ln2 + r`, `|r| ≤ ½ ln2`, with `ln2` split in two; Taylor series of `e^r` to
+    /// degree 13, whose truncation is below `4e-18`; `2^k` built in the exponent bits).
+    /// Lanes with `|x| > 708` or NaN take [`f64::exp`].
+    #[inline(always)]
+    #[allow(clippy::needless_range_loop)] // lanes are indexed alike across arrays
+    pub fn exp(self) -> V {
+        // 1.5·2^52: adding it rounds to an integer, which lands in the low mantissa bits.
+        const SHIFT: f64 = 6_755_399_441_055_744.0;
+        const LOG2E: f64 = std::f64::consts::LOG2_E;
+        // ln 2 = LN2_HI + LN2_LO, LN2_HI with 21 trailing zero bits (k·LN2_HI is exact).
+        const LN2_HI: f64 = 0.693_147_180_369_123_8;
+        const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+        // 1/k!, k = 2..=13.
+        const INV_FACT: [f64; 12] = [
+            0.5,
+            0.166_666_666_666_666_66,
+            0.041_666_666_666_666_664,
+            0.008_333_333_333_333_333,
+            0.001_388_888_888_888_889,
+            0.000_198_412_698_412_698_4,
+            2.480_158_730_158_73e-5,
+            2.755_731_922_398_589_3e-6,
+            2.755_731_922_398_589e-7,
+            2.505_210_838_544_172e-8,
+            2.087_675_698_786_81e-9,
+            1.605_904_383_682_161_3e-10,
+        ];
+        let outside: Mask = each(|k| self.0[k].is_nan() || self.0[k].abs() > 708.0);
+        let x = V::select(outside, V::splat(0.0), self);
+        let t = x * LOG2E + SHIFT;
+        let kf = t - SHIFT;
+        let r = (x - kf * LN2_HI) - kf * LN2_LO;
+        let mut p = r * INV_FACT[11] + INV_FACT[10];
+        for &c in INV_FACT[..10].iter().rev() {
+            p = p * r + c;
+        }
+        p = (p * r + 1.0) * r + 1.0;
+        let two_k = V(each(|k| {
+            f64::from_bits(t.0[k].to_bits().wrapping_add(1023) << 52)
+        }));
+        let mut e = p * two_k;
+        if outside.iter().any(|&o| o) {
+            for k in 0..LANES {
+                if outside[k] {
+                    e.0[k] = self.0[k].exp();
+                }
+            }
+        }
+        e
+    }
+
     /// Lanes that are finite.
     #[inline(always)]
     pub fn finite(self) -> Mask {
@@ -168,5 +226,39 @@ mod tests {
             assert_eq!(mk, (1.0 + k as f64) < 3.0);
             assert_eq!(sk, if mk { a.0[k] } else { 3.0 });
         }
+    }
+
+    #[test]
+    fn exp_is_within_two_ulp_of_the_library() {
+        // Against f64::exp (glibc's is correctly rounded to < 1 ulp): 2 ulp of the
+        // lanes' error plus 1 of the reference, relative to the value.
+        let tol = 3.0 * f64::EPSILON;
+        let mut worst: f64 = 0.0;
+        let n = 200_000;
+        for i in 0..n {
+            // Dense near 0 (the radial return's ξ), then the whole range.
+            let x = if i % 2 == 0 {
+                -20.0 + 40.0 * (i as f64 / n as f64)
+            } else {
+                -707.9 + 1415.8 * (i as f64 / n as f64)
+            };
+            let v = V::from_fn(|k| x + k as f64 * 1e-3);
+            let e = v.exp();
+            for k in 0..LANES {
+                let want = v.0[k].exp();
+                let rel = ((e.0[k] - want) / want).abs();
+                worst = worst.max(rel);
+            }
+        }
+        assert!(worst <= tol, "worst relative error {worst:e}");
+        assert_eq!(V::splat(0.0).exp(), V::splat(1.0));
+        let e1 = V::splat(1.0).exp().0[0];
+        assert!((e1 - std::f64::consts::E).abs() <= std::f64::consts::E * f64::EPSILON);
+        // Outside the reduced range: the library's value, NaN stays NaN.
+        let odd = V([f64::NAN, 710.0, -750.0, f64::NEG_INFINITY]).exp();
+        assert!(odd.0[0].is_nan());
+        assert_eq!(odd.0[1], f64::INFINITY);
+        assert_eq!(odd.0[2], 0.0);
+        assert_eq!(odd.0[3], 0.0);
     }
 }

@@ -32,7 +32,7 @@
 //!   `l_min = A / longest diagonal`, `c² = c_bulk² + 4G/3ρ` (Wilkins 1964).
 
 use super::lanes::{corners4, each, Mask, LANES, V};
-use super::material::strength::{HardeningLaw, WarmStart};
+use super::material::strength::{return_map_lanes, HardeningLaw, ReturnConstants, ReturnTrial};
 use super::material::{EosKernel, MieGruneisen, StrengthModel};
 use super::mesh::{Layout, Node, Zone};
 
@@ -57,6 +57,8 @@ pub struct ZoneMaterial {
     pub elastic_limit_sq: f64,
     /// The strength model's hardening law.
     pub hardening: HardeningLaw,
+    /// The strength model's constants for the radial return.
+    pub returns: ReturnConstants,
 }
 
 impl ZoneMaterial {
@@ -72,6 +74,7 @@ impl ZoneMaterial {
             g4_3: 4.0 / 3.0 * g,
             elastic_limit_sq: floor * floor,
             hardening: strength.hardening_law(),
+            returns: strength.return_constants(),
         }
     }
 }
@@ -289,8 +292,9 @@ pub fn update_zone(
 /// Jaumann update of the deviatoric stress with the radial return, energy and
 /// pressure solved together, sound speed and signal rate, then stress and hourglass
 /// corner forces (see the module docs). The lanes run branch-free (selects for the
-/// compression-only viscosity, the EOS's tension branch and the pressure cutoff); only
-/// the radial return of plastically loaded zones runs lane by lane. Written for few
+/// compression-only viscosity, the EOS's tension branch and the pressure cutoff); the
+/// radial return of the plastically loaded lanes runs out of line, all four lanes at
+/// once ([`radial_return`]). Written for few
 /// long-latency operations: the inverse mass is stored, density and specific volume
 /// come from the area by multiplication, the EOS costs one division, the elastic test
 /// compares squares, and the time-step limit is a rate.
@@ -358,54 +362,45 @@ pub fn update_zones(
     let c_old = zv(|z| z.c);
     let q = mass * inv * (ph.cq * ph.cq * am * dneg * dneg - ph.cl * am.sqrt() * c_old * dneg);
 
-    // Deviatoric stress: Jaumann trial, then the radial return lane by lane.
+    // Deviatoric stress: Jaumann trial, then the radial return of the yielding lanes.
     let g = mv(|m| m.g);
     let (sxx0, syy0, sxy0) = (zv(|z| z.sxx), zv(|z| z.syy), zv(|z| z.sxy));
     let dm = d * (1.0 / 3.0);
     let g2 = 2.0 * g * dt;
-    let mut sxx = sxx0 + g2 * (dxx - dm) + 2.0 * w * sxy0 * dt;
-    let mut syy = syy0 + g2 * (dyy - dm) - 2.0 * w * sxy0 * dt;
-    let mut sxy = sxy0 + g2 * dxy + w * (syy0 - sxx0) * dt;
+    let sxx = sxx0 + g2 * (dxx - dm) + 2.0 * w * sxy0 * dt;
+    let syy = syy0 + g2 * (dyy - dm) - 2.0 * w * sxy0 * dt;
+    let sxy = sxy0 + g2 * dxy + w * (syy0 - sxx0) * dt;
     let szz = -(sxx + syy);
     let j2 = 1.5 * (sxx * sxx + syy * syy + szz * szz + 2.0 * sxy * sxy);
     let has_g = g.gt(zero);
     let plastic = j2.gt(mv(|m| m.elastic_limit_sq));
-    let mut eps_p = zv(|z| z.eps_p);
-    let mut eps_pow = zv(|z| z.eps_pow_n);
-    let mut log_rate = zv(|z| z.log_rate_p);
-    let mut rate_ratio = zv(|z| z.rate_ratio_p);
-    let mut factor = V::splat(1.0);
-    let mut not_converged: Mask = [false; LANES];
-    for k in 0..n {
-        if !(has_g[k] && plastic[k]) {
-            continue;
-        }
-        let seq = j2.0[k].sqrt();
-        let warm = WarmStart {
-            log_rate: log_rate.0[k],
-            rate_ratio: rate_ratio.0[k],
-        };
-        let law = &mk[k].hardening;
-        let h = law.stress(eps_p.0[k], eps_pow.0[k]);
-        match mk[k].strength.return_map_hardened(seq, h, g.0[k], dt, warm) {
-            None => not_converged[k] = true,
-            Some(rm) => {
-                if rm.rate_ratio > 0.0 {
-                    // Keep the last rate-dependent solution as the warm start.
-                    log_rate.0[k] = rm.log_rate;
-                    rate_ratio.0[k] = rm.rate_ratio;
-                }
-                if rm.dep > 0.0 {
-                    factor.0[k] = ((seq - 3.0 * g.0[k] * rm.dep) / seq).max(0.0);
-                    eps_pow.0[k] = law.advance_pow(eps_p.0[k], eps_pow.0[k], rm.dep);
-                    eps_p.0[k] += rm.dep;
-                }
-            }
-        }
-    }
-    sxx = V::select(has_g, sxx * factor, sxx0);
-    syy = V::select(has_g, syy * factor, syy0);
-    sxy = V::select(has_g, sxy * factor, sxy0);
+    let yielding: Mask = each(|k| k < n && has_g[k] && plastic[k]);
+    let mut flow = Flow {
+        sxx,
+        syy,
+        sxy,
+        eps_p: zv(|z| z.eps_p),
+        eps_pow: zv(|z| z.eps_pow_n),
+        log_rate: zv(|z| z.log_rate_p),
+        rate_ratio: zv(|z| z.rate_ratio_p),
+    };
+    let not_converged = if yielding.iter().any(|&y| y) {
+        radial_return_lanes(&mk, same, yielding, g, dt, j2, &mut flow)
+    } else {
+        [false; LANES]
+    };
+    let Flow {
+        sxx,
+        syy,
+        sxy,
+        eps_p,
+        eps_pow,
+        log_rate,
+        rate_ratio,
+    } = flow;
+    let sxx = V::select(has_g, sxx, sxx0);
+    let syy = V::select(has_g, syy, syy0);
+    let sxy = V::select(has_g, sxy, sxy0);
     let de_dev = dt
         * am
         * inv_mass
@@ -549,6 +544,109 @@ pub fn update_zones(
         z.fy = fy.map(|f| f.0[k]);
     }
     Ok(rate)
+}
+
+/// The plastic state of a zone kernel call's lanes, which the radial return updates.
+struct Flow {
+    sxx: V,
+    syy: V,
+    sxy: V,
+    eps_p: V,
+    eps_pow: V,
+    log_rate: V,
+    rate_ratio: V,
+}
+
+/// The radial return of the `yielding` lanes ([`return_map_lanes`]): scales the trial
+/// stress back to the yield surface, advances εp and `εp^n` (by the lanes' series where
+/// one material fills them) and keeps the rate-dependent solution as the next warm
+/// start. Returns the lanes whose iteration did not converge. Called out of line
+/// ([`radial_return_lanes`]): inlined, it costs the elastic zones' path registers.
+#[inline(always)]
+fn radial_return(
+    mk: &[&ZoneMaterial; LANES],
+    same: bool,
+    yielding: Mask,
+    g: V,
+    dt: f64,
+    j2: V,
+    f: &mut Flow,
+) -> Mask {
+    let zero = V::splat(0.0);
+    let seq = j2.sqrt();
+    let h = V::from_fn(|k| mk[k].hardening.stress(f.eps_p.0[k], f.eps_pow.0[k]));
+    let rl = return_map_lanes(
+        &each(|k| &mk[k].returns),
+        same,
+        yielding,
+        ReturnTrial {
+            seq,
+            h,
+            g,
+            dt,
+            log_rate: f.log_rate,
+            rate_ratio: f.rate_ratio,
+        },
+    );
+    let solved = rl.rate_ratio.gt(zero);
+    f.log_rate = V::select(solved, rl.log_rate, f.log_rate);
+    f.rate_ratio = V::select(solved, rl.rate_ratio, f.rate_ratio);
+    let dep = rl.dep;
+    let flowed = dep.gt(zero);
+    let back = ((seq - 3.0 * g * dep) / seq).max(zero);
+    f.sxx = V::select(flowed, f.sxx * back, f.sxx);
+    f.syy = V::select(flowed, f.syy * back, f.syy);
+    f.sxy = V::select(flowed, f.sxy * back, f.sxy);
+    let (mut pow, direct) = if same {
+        mk[0].hardening.advance_pow_lanes(f.eps_p, f.eps_pow, dep)
+    } else {
+        (zero, [true; LANES])
+    };
+    for k in 0..LANES {
+        if flowed[k] && direct[k] {
+            pow.0[k] = mk[k]
+                .hardening
+                .advance_pow(f.eps_p.0[k], f.eps_pow.0[k], dep.0[k]);
+        }
+    }
+    f.eps_pow = V::select(flowed, pow, f.eps_pow);
+    f.eps_p = V::select(flowed, f.eps_p + dep, f.eps_p);
+    rl.failed
+}
+
+/// [`radial_return`], out of line: compiled with AVX2 where the processor has it.
+#[inline(never)]
+fn radial_return_lanes(
+    mk: &[&ZoneMaterial; LANES],
+    same: bool,
+    yielding: Mask,
+    g: V,
+    dt: f64,
+    j2: V,
+    f: &mut Flow,
+) -> Mask {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: `radial_return_avx2` only requires AVX2, which this processor has
+        // (checked just above).
+        return unsafe { radial_return_avx2(mk, same, yielding, g, dt, j2, f) };
+    }
+    radial_return(mk, same, yielding, g, dt, j2, f)
+}
+
+/// [`radial_return`] compiled with AVX2 enabled.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn radial_return_avx2(
+    mk: &[&ZoneMaterial; LANES],
+    same: bool,
+    yielding: Mask,
+    g: V,
+    dt: f64,
+    j2: V,
+    f: &mut Flow,
+) -> Mask {
+    radial_return(mk, same, yielding, g, dt, j2, f)
 }
 
 /// Update one row of zones between node rows `top` and `bot` (positions at `n+1`,

@@ -23,6 +23,8 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::solver::lanes::{each, Mask, LANES, V};
+
 /// Strength model of a material, chosen in the scene (`model = "..."`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(tag = "model", rename_all = "snake_case", deny_unknown_fields)]
@@ -93,7 +95,8 @@ impl ReturnMap {
     }
 }
 
-/// A strain-hardening law `A + B εp^n`.
+/// A strain-hardening law `A + B εp^n`, with the coefficients of the binomial series
+/// that [`HardeningLaw::advance_pow`] uses.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct HardeningLaw {
     /// A (Pa).
@@ -102,15 +105,73 @@ pub struct HardeningLaw {
     pub b_pa: f64,
     /// n.
     pub n: f64,
+    /// `C(n, k)` for `k = 1..=SERIES_TERMS`.
+    series: [f64; SERIES_TERMS],
+    /// Largest relative increment `x = Δ/εp` taken by the series.
+    series_max_x: f64,
 }
 
-/// Relative plastic-strain increment below which [`HardeningLaw::advance_pow`] updates
-/// `εp^n` by its binomial series to `x⁴`: the first omitted term, `C(n,5) x⁵`, is below
-/// `1e-11` of it for `0 < n ≤ 1` (`|C(n,5)| ≤ 0.04`), so even ten thousand such steps
-/// in one zone stay within `1e-7` of the exact power.
-const SERIES_INCREMENT: f64 = 1e-2;
+/// Terms of the binomial series `(1 + x)^n = 1 + Σ_{k≤K} C(n,k) x^k` that
+/// [`HardeningLaw::advance_pow`] sums.
+pub const SERIES_TERMS: usize = 10;
+
+/// Bound on the series' relative truncation error per step: the tail
+/// `Σ_{k>K} |C(n,k)| x^k ≤ |C(n,K+1)| x^{K+1}/(1 − x)` (the `|C(n,k)|` do not grow
+/// once `k > n`) is kept below it, so even ten thousand steps of one zone stay within
+/// `1e-9` of the exact power.
+const SERIES_TOLERANCE: f64 = 1e-13;
+
+/// Upper limit of the series' relative increment, whatever `n`.
+const SERIES_MAX_X: f64 = 0.1;
+
+/// `Σ_{k=1..K} c_k x^k / x = c_1 + x(c_2 + x(… + x c_K))` by Horner's rule, for `f64`
+/// or lanes (the same operations in the same order, so the same bits per lane).
+#[inline(always)]
+fn binomial_tail<T>(c: &[f64; SERIES_TERMS], x: T) -> T
+where
+    T: Copy + std::ops::Mul<T, Output = T> + std::ops::Mul<f64, Output = T>,
+    T: std::ops::Add<f64, Output = T>,
+{
+    let mut acc = x * c[SERIES_TERMS - 1] + c[SERIES_TERMS - 2];
+    for &ck in c[..SERIES_TERMS - 2].iter().rev() {
+        acc = acc * x + ck;
+    }
+    acc
+}
 
 impl HardeningLaw {
+    /// `A + B εp^n`, with its series coefficients.
+    pub fn new(a_pa: f64, b_pa: f64, n: f64) -> HardeningLaw {
+        let mut series = [0.0; SERIES_TERMS];
+        let mut c = 1.0;
+        for (k, ck) in series.iter_mut().enumerate() {
+            c *= (n - k as f64) / (k + 1) as f64;
+            *ck = c;
+        }
+        let next = (c * (n - SERIES_TERMS as f64) / (SERIES_TERMS + 1) as f64).abs();
+        // |C(n,K+1)| x^{K+1} ≤ tol (1 − x), with 1 − x ≥ 0.9 below the upper limit.
+        let series_max_x = if next > 0.0 {
+            (0.9 * SERIES_TOLERANCE / next)
+                .powf(1.0 / (SERIES_TERMS + 1) as f64)
+                .min(SERIES_MAX_X)
+        } else {
+            SERIES_MAX_X
+        };
+        HardeningLaw {
+            a_pa,
+            b_pa,
+            n,
+            series,
+            series_max_x,
+        }
+    }
+
+    /// Largest relative increment `Δ/εp` that [`HardeningLaw::advance_pow`] takes by the
+    /// series.
+    pub fn series_max_x(&self) -> f64 {
+        self.series_max_x
+    }
+
     /// `A + B εp^n` from `eps_pow = εp^n` (A alone at εp = 0 or without hardening, as
     /// [`StrengthModel::flow_stress`]).
     #[inline]
@@ -122,29 +183,51 @@ impl HardeningLaw {
         }
     }
 
-    /// `(εp + Δ)^n` from `eps_pow = εp^n`: for `Δ < 10⁻² εp` by the binomial series
-    /// `εp^n Σ_{k≤4} C(n,k) x^k`, `x = Δ/εp` (a zone flowing steadily behind a shock
-    /// takes many such steps, and this saves a `pow` in each), else directly. 0 without
-    /// hardening.
+    /// `(εp + Δ)^n` from `eps_pow = εp^n`: for small relative increments
+    /// `x = Δ/εp < series_max_x` (≤ 0.1) by the binomial series
+    /// `εp^n (1 + Σ_{k≤10} C(n,k) x^k)`, truncated within [`SERIES_TOLERANCE`] (a zone
+    /// flowing behind a shock takes many such steps, and this saves a `pow` in each),
+    /// else directly. 0 without hardening.
     #[inline]
     pub fn advance_pow(&self, eps_p: f64, eps_pow: f64, dep: f64) -> f64 {
         if self.b_pa == 0.0 {
             0.0
-        } else if eps_p > 0.0 && dep < SERIES_INCREMENT * eps_p {
+        } else if eps_p > 0.0 && dep < self.series_max_x * eps_p {
             let x = dep / eps_p;
-            let n = self.n;
-            let t3 = 1.0 + 0.25 * (n - 3.0) * x;
-            let t2 = 1.0 + (n - 2.0) / 3.0 * x * t3;
-            eps_pow * (1.0 + n * x * (1.0 + 0.5 * (n - 1.0) * x * t2))
+            eps_pow * (x * binomial_tail(&self.series, x) + 1.0)
         } else {
             (eps_p + dep).powf(self.n)
         }
+    }
+
+    /// [`HardeningLaw::advance_pow`] for lanes of one material: the series in every
+    /// lane, and the mask of the lanes that need the direct power instead (which the
+    /// caller takes from [`HardeningLaw::advance_pow`]; every lane is its bits).
+    #[inline(always)]
+    pub fn advance_pow_lanes(&self, eps_p: V, eps_pow: V, dep: V) -> (V, Mask) {
+        let zero = V::splat(0.0);
+        if self.b_pa == 0.0 {
+            return (zero, [false; LANES]);
+        }
+        let x = dep / eps_p;
+        let by_series = eps_pow * (x * binomial_tail(&self.series, x) + 1.0);
+        let (pos, small) = (eps_p.gt(zero), dep.lt(self.series_max_x * eps_p));
+        (by_series, each(|k| !(pos[k] && small[k])))
     }
 }
 
 /// Newton step in ξ below which the iteration stops: the error after it is of order
 /// its square, ~1e-10 in ξ, i.e. a relative error of 1e-10 in `Δεp`.
 const FINAL_STEP: f64 = 1e-5;
+
+/// Halley step in ξ below which the iteration stops: the error after it is of order
+/// its cube, `|f'''/6f' − (f''/2f')²| δ³ ≤ 0.42 δ³ ≈ 1e-11` (for these residuals
+/// `|f''| ≤ |f'|` and `|f'''| ≤ |f'|`).
+const FINAL_HALLEY_STEP: f64 = 3e-4;
+
+/// Newton step in ξ below which the iteration takes Halley's step instead (near the
+/// root, where its cubic convergence holds).
+const HALLEY_NEAR: f64 = 0.1;
 
 /// A starting point for the radial return's Newton iteration: `ξ = ln(ε̇p/ε̇0)` of an
 /// earlier step and `e^ξ`. Any value converges; [`WarmStart::NONE`] starts at the
@@ -221,18 +304,14 @@ impl StrengthModel {
     /// plastic and `None`).
     pub fn hardening_law(&self) -> HardeningLaw {
         match *self {
-            StrengthModel::None => HardeningLaw {
-                a_pa: 0.0,
-                b_pa: 0.0,
-                n: 1.0,
-            },
-            StrengthModel::ElasticPerfectlyPlastic { yield_pa } => HardeningLaw {
-                a_pa: yield_pa,
-                b_pa: 0.0,
-                n: 1.0,
-            },
+            StrengthModel::None => HardeningLaw::new(0.0, 0.0, 1.0),
+            StrengthModel::ElasticPerfectlyPlastic { yield_pa } => {
+                HardeningLaw::new(yield_pa, 0.0, 1.0)
+            }
             StrengthModel::JohnsonCook { a_pa, b_pa, n, .. }
-            | StrengthModel::CowperSymonds { a_pa, b_pa, n, .. } => HardeningLaw { a_pa, b_pa, n },
+            | StrengthModel::CowperSymonds { a_pa, b_pa, n, .. } => {
+                HardeningLaw::new(a_pa, b_pa, n)
+            }
         }
     }
 
@@ -287,7 +366,7 @@ impl StrengthModel {
 
     /// [`StrengthModel::return_map_from`] given the strain hardening `h = A + B εp^n`
     /// at the start of the step (the zone kernel keeps `εp^n` per zone, see
-    /// [`HardeningLaw::advance_pow`]).
+    /// [`HardeningLaw::advance_pow`]): one lane of [`return_map_lanes`].
     pub fn return_map_hardened(
         &self,
         seq_trial: f64,
@@ -296,39 +375,41 @@ impl StrengthModel {
         dt: f64,
         warm: WarmStart,
     ) -> Option<ReturnMap> {
-        const ELASTIC: ReturnMap = ReturnMap {
-            dep: 0.0,
-            log_rate: f64::NAN,
-            rate_ratio: f64::NAN,
-            iterations: 0,
-        };
-        // Cheap elastic test first: A bounds the hardening from below.
-        if matches!(self, StrengthModel::None)
-            || seq_trial <= self.lowest_flow_stress_pa()
-            || g <= 0.0
-        {
-            return Some(ELASTIC);
-        }
-        if seq_trial <= h {
-            return Some(ELASTIC);
-        }
-        let g3 = 3.0 * g;
-        let hi = (seq_trial - h) / g3;
-        let rate_independent = ReturnMap { dep: hi, ..ELASTIC };
-        // (reference rate of ξ, Johnson–Cook C or 0, Cowper–Symonds 1/p or 0)
-        let (rate0, c_jc, inv_p) = match *self {
-            StrengthModel::None | StrengthModel::ElasticPerfectlyPlastic { .. } => {
-                return Some(rate_independent)
-            }
+        let rc = self.return_constants();
+        let r = return_map_lanes(
+            &[&rc; LANES],
+            true,
+            [true; LANES],
+            ReturnTrial {
+                seq: V::splat(seq_trial),
+                h: V::splat(h),
+                g: V::splat(g),
+                dt,
+                log_rate: V::splat(warm.log_rate),
+                rate_ratio: V::splat(warm.rate_ratio),
+            },
+        );
+        (!r.failed[0]).then_some(ReturnMap {
+            dep: r.dep.0[0],
+            log_rate: r.log_rate.0[0],
+            rate_ratio: r.rate_ratio.0[0],
+            iterations: r.iterations[0],
+        })
+    }
+
+    /// The model's constants as [`return_map_lanes`] takes them.
+    pub fn return_constants(&self) -> ReturnConstants {
+        let (kind, rate0, c_jc, inv_p) = match *self {
+            StrengthModel::None => (RateKind::NoStrength, 1.0, 0.0, 0.0),
+            StrengthModel::ElasticPerfectlyPlastic { .. } => (RateKind::Independent, 1.0, 0.0, 0.0),
             StrengthModel::JohnsonCook {
                 c, ref_rate_per_s, ..
             } => {
-                // Below the reference rate R = 1, so if even Δ = hi is that slow, hi is
-                // the root.
-                if hi <= ref_rate_per_s * dt || c == 0.0 {
-                    return Some(rate_independent);
+                if c == 0.0 {
+                    (RateKind::Independent, ref_rate_per_s, 0.0, 0.0)
+                } else {
+                    (RateKind::JohnsonCook, ref_rate_per_s, c, 0.0)
                 }
-                (ref_rate_per_s, c, 0.0)
             }
             StrengthModel::CowperSymonds {
                 d,
@@ -336,84 +417,21 @@ impl StrengthModel {
                 ref_rate_per_s,
                 ..
             } => {
-                let k = d * ref_rate_per_s;
-                if p == 2.0 {
-                    let a2 = g3 * dt * k;
-                    let rhs = seq_trial - h;
-                    let q = 2.0 * rhs / (h + (h * h + 4.0 * a2 * rhs).sqrt());
-                    let dep = (dt * k * q * q).min(hi);
-                    return Some(ReturnMap { dep, ..ELASTIC });
-                }
-                (k, 0.0, 1.0 / p)
+                let kind = if p == 2.0 {
+                    RateKind::CowperSymondsSquare
+                } else {
+                    RateKind::CowperSymonds
+                };
+                (kind, d * ref_rate_per_s, 0.0, 1.0 / p)
             }
         };
-        let scale = dt * rate0; // Δ = scale · e^ξ
-        let tol = 1e-9 * seq_trial;
-        // The iterate is (ξ, e^ξ); the warm start carries both, so no exp is needed to
-        // begin.
-        let (mut xi, mut ratio) = if warm.log_rate.is_finite() && warm.rate_ratio > 0.0 {
-            if c_jc > 0.0 && warm.log_rate < 0.0 {
-                // Johnson–Cook's root lies at ξ > 0 (R = 1 + Cξ only holds there).
-                (0.0, 1.0)
-            } else {
-                (warm.log_rate, warm.rate_ratio)
-            }
-        } else {
-            let r = hi / scale;
-            (r.ln(), r)
-        };
-        let mut dep = scale * ratio;
-        if dep.is_nan() || dep >= hi {
-            ratio = hi / scale;
-            xi = ratio.ln();
-            dep = hi;
+        ReturnConstants {
+            kind,
+            lowest: self.lowest_flow_stress_pa(),
+            rate0,
+            c_jc,
+            inv_p,
         }
-        for it in 1..=MAX_RETURN_ITERATIONS {
-            let (r, dr) = if c_jc > 0.0 {
-                (
-                    seq_trial - g3 * dep - h * (1.0 + c_jc * xi),
-                    -g3 * dep - h * c_jc,
-                )
-            } else {
-                let q = (inv_p * xi).exp();
-                (
-                    seq_trial - g3 * dep - h * (1.0 + q),
-                    -g3 * dep - h * inv_p * q,
-                )
-            };
-            if r.abs() <= tol {
-                return Some(ReturnMap {
-                    dep,
-                    log_rate: xi,
-                    rate_ratio: ratio,
-                    iterations: it,
-                });
-            }
-            let step = r / dr;
-            xi -= step;
-            if step.abs() < FINAL_STEP {
-                // Quadratic convergence: the next residual is ~|step|² of this one, far
-                // below `tol`; e^−step to second order is exact to rounding here.
-                ratio *= 1.0 - step * (1.0 - 0.5 * step);
-                return Some(ReturnMap {
-                    dep: (scale * ratio).min(hi),
-                    log_rate: xi,
-                    rate_ratio: ratio,
-                    iterations: it,
-                });
-            }
-            ratio = xi.exp();
-            dep = scale * ratio;
-            if dep.is_nan() {
-                return None;
-            }
-            if dep >= hi {
-                ratio = hi / scale;
-                xi = ratio.ln();
-                dep = hi;
-            }
-        }
-        None
     }
 
     /// The lowest flow stress the model can give (`A`, or `Y0`; 0 for `None`): trial
@@ -493,6 +511,244 @@ impl StrengthModel {
             }
         }
     }
+}
+
+/// How a strength model's flow stress depends on the plastic rate, as the radial return
+/// solves it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RateKind {
+    /// No deviatoric stress: never plastic.
+    NoStrength,
+    /// Rate-independent (elastic–perfectly plastic, Johnson–Cook with C = 0):
+    /// `Δ = (σ_trial − Y_h)/3G`.
+    Independent,
+    /// Johnson–Cook: Newton in ξ, `R = 1 + Cξ`.
+    JohnsonCook,
+    /// Cowper–Symonds with p = 2: closed form.
+    CowperSymondsSquare,
+    /// Cowper–Symonds with another p: Newton in ξ, `R = 1 + e^{ξ/p}`.
+    CowperSymonds,
+}
+
+/// A strength model's constants for [`return_map_lanes`]
+/// ([`StrengthModel::return_constants`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReturnConstants {
+    /// The rate law.
+    pub kind: RateKind,
+    /// The lowest flow stress (Pa, [`StrengthModel::lowest_flow_stress_pa`]).
+    pub lowest: f64,
+    /// Reference rate of ξ = ln(ε̇/rate0) (1/s): Johnson–Cook's ε̇ref, Cowper–Symonds'
+    /// D ε̇ref.
+    pub rate0: f64,
+    /// Johnson–Cook's C (0 otherwise).
+    pub c_jc: f64,
+    /// Cowper–Symonds' 1/p (0 otherwise).
+    pub inv_p: f64,
+}
+
+/// The trial state of [`return_map_lanes`], per lane.
+#[derive(Debug, Clone, Copy)]
+pub struct ReturnTrial {
+    /// Von Mises trial stress (Pa).
+    pub seq: V,
+    /// Strain hardening `A + B εp^n` at the start of the step (Pa).
+    pub h: V,
+    /// Shear modulus (Pa).
+    pub g: V,
+    /// Time step (s).
+    pub dt: f64,
+    /// Warm start ξ (NaN: none).
+    pub log_rate: V,
+    /// Warm start e^ξ (0 or NaN: none).
+    pub rate_ratio: V,
+}
+
+/// The outcome of [`return_map_lanes`], per lane (as [`ReturnMap`]).
+#[derive(Debug, Clone, Copy)]
+pub struct ReturnLanes {
+    /// Plastic increment (0: elastic).
+    pub dep: V,
+    /// ξ of the solution (NaN unless a rate-dependent Newton solve gave it).
+    pub log_rate: V,
+    /// e^ξ.
+    pub rate_ratio: V,
+    /// Newton iterations.
+    pub iterations: [u32; LANES],
+    /// The Newton iteration did not converge (a NaN appeared, or the iteration limit).
+    pub failed: Mask,
+}
+
+/// The radial return of [`StrengthModel::return_map_from`] for [`LANES`] zones at once:
+/// lane `k` with the material constants `rc[k]` (`same`: all lanes share `rc[0]`), for
+/// the lanes in `active` (the others come out elastic).
+///
+/// - Elastic where `σ_trial ≤ max(lowest, Y_h)` or `G ≤ 0`. Rate-independent
+///   `Δ = hi = (σ_trial − Y_h)/3G` for elastic–perfectly plastic, and for Johnson–Cook
+///   when even `Δ = hi` is slower than the reference rate (R = 1 there).
+/// - Cowper–Symonds with `p = 2`: in `q = (ε̇/Dε̇ref)^½` the consistency condition is
+///   the quadratic `3G dt Dε̇ref q² + Y_h q − (σ_trial − Y_h) = 0`, solved in closed
+///   form (the cancellation-free root).
+/// - Johnson–Cook and general Cowper–Symonds: Newton in `ξ = ln(ε̇/ε̇0)`, where the
+///   residual is concave and decreasing; from the right of the root it converges
+///   monotonically, from the left one step crosses to the right. Iterates are kept at
+///   or left of the rate-independent increment. In ξ the Johnson–Cook factor is
+///   `1 + Cξ`, so each iteration costs one `exp` ([`V::exp`], all lanes at once;
+///   Cowper–Symonds two). Once the Newton step is below [`HALLEY_NEAR`] the iteration
+///   takes Halley's step `2ff'/(2f'² − ff'')` instead (cubic; f'' comes free). A lane
+///   stops when its residual is within `1e-9 σ_trial`, or its step is below
+///   [`FINAL_STEP`] (Newton) or [`FINAL_HALLEY_STEP`] (Halley), finished then by a
+///   third-order `e^−step`; the call iterates while any lane runs.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // lanes are indexed alike across arrays
+pub fn return_map_lanes(
+    rc: &[&ReturnConstants; LANES],
+    same: bool,
+    active: Mask,
+    t: ReturnTrial,
+) -> ReturnLanes {
+    let zero = V::splat(0.0);
+    let nan = V::splat(f64::NAN);
+    let cv = |f: fn(&ReturnConstants) -> f64| {
+        if same {
+            V::splat(f(rc[0]))
+        } else {
+            V::from_fn(|k| f(rc[k]))
+        }
+    };
+    let kind: [RateKind; LANES] = each(|k| rc[if same { 0 } else { k }].kind);
+    let is = |want: RateKind| -> Mask { each(|k| kind[k] == want) };
+    let (seq, h, g, dt) = (t.seq, t.h, t.g, t.dt);
+    let lowest = cv(|c| c.lowest);
+    let (above_lowest, above_h, has_g) = (seq.gt(lowest), seq.gt(h), g.gt(zero));
+    let none = is(RateKind::NoStrength);
+    let act: Mask = each(|k| active[k] && !none[k] && above_lowest[k] && above_h[k] && has_g[k]);
+    let mut out = ReturnLanes {
+        dep: zero,
+        log_rate: nan,
+        rate_ratio: nan,
+        iterations: [0; LANES],
+        failed: [false; LANES],
+    };
+    if !act.iter().any(|&a| a) {
+        return out;
+    }
+    let g3 = 3.0 * g;
+    let hi = (seq - h) / g3;
+    let rate0 = cv(|c| c.rate0);
+    let scale = dt * rate0; // Δ = scale · e^ξ
+    let (jc, cs2, csn) = (
+        is(RateKind::JohnsonCook),
+        is(RateKind::CowperSymondsSquare),
+        is(RateKind::CowperSymonds),
+    );
+    // Johnson–Cook below the reference rate even at Δ = hi: R = 1, hi is the root.
+    let slow = hi.le(scale);
+    let newton: Mask = each(|k| act[k] && ((jc[k] && !slow[k]) || csn[k]));
+    out.dep = V::select(act, hi, zero);
+    let square: Mask = each(|k| act[k] && cs2[k]);
+    if square.iter().any(|&c| c) {
+        let a2 = g3 * dt * rate0;
+        let rhs = seq - h;
+        let q = 2.0 * rhs / (h + (h * h + 4.0 * a2 * rhs).sqrt());
+        out.dep = V::select(square, (scale * q * q).min(hi), out.dep);
+    }
+    if !newton.iter().any(|&n| n) {
+        return out;
+    }
+    let (c_jc, inv_p) = (cv(|c| c.c_jc), cv(|c| c.inv_p));
+    let any_csn = each(|k| newton[k] && csn[k]).iter().any(|&c| c);
+    let tol = 1e-9 * seq;
+    // The iterate is (ξ, e^ξ); a warm start carries both, so no exp is needed to
+    // begin. Johnson–Cook's root lies at ξ > 0 (R = 1 + Cξ only holds there).
+    let (wl, wr) = (t.log_rate, t.rate_ratio);
+    let warm: Mask = each(|k| wl.0[k].is_finite() && wr.0[k] > 0.0);
+    let to_zero: Mask = each(|k| jc[k] && wl.0[k] < 0.0);
+    let ratio_hi = hi / scale;
+    let mut xi = V::select(to_zero, zero, wl);
+    let mut ratio = V::select(warm, V::select(to_zero, V::splat(1.0), wr), ratio_hi);
+    let mut dep = scale * ratio;
+    // Cold lanes start at the rate-independent increment, as do warm ones beyond it.
+    let beyond: Mask = each(|k| dep.0[k].is_nan() || dep.0[k] >= hi.0[k]);
+    for k in 0..LANES {
+        if newton[k] && (!warm[k] || beyond[k]) {
+            xi.0[k] = ratio_hi.0[k].ln();
+        }
+    }
+    ratio = V::select(beyond, ratio_hi, ratio);
+    dep = V::select(beyond, hi, dep);
+    let mut live = newton;
+    for it in 1..=MAX_RETURN_ITERATIONS {
+        // Residual f and its first two derivatives in ξ.
+        let g3dep = g3 * dep;
+        let (r_jc, dr_jc) = (seq - g3dep - h * (1.0 + c_jc * xi), -g3dep - h * c_jc);
+        let (r, dr, d2r) = if any_csn {
+            let q = (inv_p * xi).exp();
+            let hq = h * q;
+            let (r_cs, dr_cs) = (seq - g3dep - (h + hq), -g3dep - inv_p * hq);
+            let d2r_cs = -g3dep - inv_p * inv_p * hq;
+            (
+                V::select(jc, r_jc, r_cs),
+                V::select(jc, dr_jc, dr_cs),
+                V::select(jc, -g3dep, d2r_cs),
+            )
+        } else {
+            (r_jc, dr_jc, -g3dep)
+        };
+        let small = r.abs().le(tol);
+        // Newton's step far from the root, Halley's near it.
+        let newton_step = r / dr;
+        let near = newton_step.abs().lt(V::splat(HALLEY_NEAR));
+        let halley_step = 2.0 * r * dr / (2.0 * dr * dr - r * d2r);
+        let step = V::select(near, halley_step, newton_step);
+        let xi_next = xi - step;
+        let last_n = newton_step.abs().lt(V::splat(FINAL_STEP));
+        let last_h = halley_step.abs().lt(V::splat(FINAL_HALLEY_STEP));
+        let last: Mask = each(|k| if near[k] { last_h[k] } else { last_n[k] });
+        // After the last step the error is far below `tol` (quadratic or cubic
+        // convergence); e^−step to third order is exact to rounding there.
+        let ratio_last = ratio * (1.0 - step * (1.0 - step * (0.5 - step * (1.0 / 6.0))));
+        let dep_last = (scale * ratio_last).min(hi);
+        let done_small: Mask = each(|k| live[k] && small[k]);
+        let done_last: Mask = each(|k| live[k] && !small[k] && last[k]);
+        let pick = |at_small: V, at_last: V, old: V| {
+            V::select(done_small, at_small, V::select(done_last, at_last, old))
+        };
+        out.dep = pick(dep, dep_last, out.dep);
+        out.log_rate = pick(xi, xi_next, out.log_rate);
+        out.rate_ratio = pick(ratio, ratio_last, out.rate_ratio);
+        for k in 0..LANES {
+            if done_small[k] || done_last[k] {
+                out.iterations[k] = it;
+            }
+        }
+        live = each(|k| live[k] && !done_small[k] && !done_last[k]);
+        if !live.iter().any(|&l| l) {
+            return out;
+        }
+        xi = xi_next;
+        ratio = xi.exp();
+        dep = scale * ratio;
+        let broke: Mask = each(|k| live[k] && dep.0[k].is_nan());
+        live = each(|k| live[k] && !broke[k]);
+        for k in 0..LANES {
+            out.failed[k] |= broke[k];
+        }
+        let beyond: Mask = each(|k| live[k] && dep.0[k] >= hi.0[k]);
+        if beyond.iter().any(|&b| b) {
+            for k in 0..LANES {
+                if beyond[k] {
+                    xi.0[k] = ratio_hi.0[k].ln();
+                }
+            }
+            ratio = V::select(beyond, ratio_hi, ratio);
+            dep = V::select(beyond, hi, dep);
+        }
+    }
+    for k in 0..LANES {
+        out.failed[k] |= live[k];
+    }
+    out
 }
 
 #[cfg(test)]
@@ -604,8 +860,8 @@ mod tests {
     #[test]
     fn hardening_power_kept_incrementally_matches_pow() {
         // PMMA's n = 0.4: 2000 small increments (series), then large ones (pow).
-        // Per series step the omitted term is C(0.4, 5) x⁵ ≈ 0.03 x⁵; at x = 1e-4 that
-        // is rounding, so after 2000 steps the power must agree to 1e-12.
+        // Per series step the truncation is below 1e-13 relative (SERIES_TOLERANCE),
+        // so after 2000 steps the power must agree to 1e-12 (rounding included).
         let law = StrengthModel::JohnsonCook {
             a_pa: 357e6,
             b_pa: 90e6,
@@ -614,9 +870,15 @@ mod tests {
             ref_rate_per_s: 1.0,
         }
         .hardening_law();
+        // |C(0.4, 11)| = 0.0096: (0.9e-13/0.0096)^(1/11) = 0.0994.
+        assert!((law.series_max_x() - 0.0994).abs() < 1e-4);
         let (mut eps, mut pow) = (0.0f64, 0.0f64);
         for k in 0..2100 {
-            let dep = if k < 2000 { 1e-4 * eps.max(1e-3) } else { 0.01 };
+            let dep = if k < 2000 {
+                1e-3 * eps.max(1e-3)
+            } else {
+                0.2 * eps
+            };
             if k == 0 {
                 pow = law.advance_pow(eps, pow, 1e-3);
                 eps = 1e-3;
@@ -630,11 +892,102 @@ mod tests {
             );
         }
         assert!((law.stress(eps, pow) - (357e6 + 90e6 * eps.powf(0.4))).abs() < 1e-3);
-        // At the series' limit, x just below 1e-2, one step is within 0.03·1e-10.
-        let (e0, x) = (0.05f64, 0.0099);
-        let one = law.advance_pow(e0, e0.powf(0.4), x * e0);
-        let exact = (e0 * (1.0 + x)).powf(0.4);
-        assert!((one - exact).abs() < 4e-12 * exact, "{one} vs {exact}");
+        // At the series' limit one step is within the tolerance (plus rounding), for
+        // each built-in exponent.
+        for n in [0.24, 0.40, 0.71, 1.0, 1.5] {
+            let law = HardeningLaw::new(1.0, 1.0, n);
+            let (e0, x) = (0.05f64, law.series_max_x() * 0.999);
+            let one = law.advance_pow(e0, e0.powf(n), x * e0);
+            let exact = (e0 * (1.0 + x)).powf(n);
+            assert!(
+                (one - exact).abs() < 1e-13 * exact + 4.0 * f64::EPSILON * exact,
+                "n {n}: {one} vs {exact}"
+            );
+        }
+        // Lanes give the scalar bits, and ask for the power where the series stops.
+        let eps_l = V([0.05, 0.05, 0.0, 0.05]);
+        let dep_l = V([1e-4, 4e-3, 1e-3, 0.01]);
+        let pow_l = V::from_fn(|k| eps_l.0[k].powf(0.4));
+        let (series, direct) = law.advance_pow_lanes(eps_l, pow_l, dep_l);
+        assert_eq!(direct, [false, false, true, true]);
+        for k in 0..2 {
+            assert_eq!(
+                series.0[k],
+                law.advance_pow(eps_l.0[k], pow_l.0[k], dep_l.0[k])
+            );
+        }
+    }
+
+    #[test]
+    fn lanes_of_mixed_models_match_one_zone_returns() {
+        // Four materials in the four lanes (Johnson–Cook, Cowper–Symonds p = 2 and
+        // p = 3, elastic–perfectly plastic), warm and cold starts, one lane inactive:
+        // each lane must be the one-zone return bit for bit.
+        let models = [
+            StrengthModel::JohnsonCook {
+                a_pa: 357e6,
+                b_pa: 90e6,
+                n: 0.40,
+                c: 0.077,
+                ref_rate_per_s: 1.0,
+            },
+            StrengthModel::CowperSymonds {
+                a_pa: 250e6,
+                b_pa: 100e6,
+                n: 0.24,
+                d: 5e5,
+                p: 2.0,
+                ref_rate_per_s: 1.0,
+            },
+            StrengthModel::CowperSymonds {
+                a_pa: 250e6,
+                b_pa: 100e6,
+                n: 0.24,
+                d: 5e5,
+                p: 3.0,
+                ref_rate_per_s: 1.0,
+            },
+            StrengthModel::ElasticPerfectlyPlastic { yield_pa: 300e6 },
+        ];
+        let rc = models.map(|m| m.return_constants());
+        let (g, dt) = (2.2e9, 2e-9);
+        for warm_ratio in [f64::NAN, 1e3, 1e6] {
+            for active in [[true; LANES], [true, false, true, true]] {
+                let seq = V([0.9e9, 0.8e9, 0.7e9, 0.5e9]);
+                let h = V([380e6, 270e6, 260e6, 300e6]);
+                let warm = WarmStart::at_ratio(warm_ratio);
+                let lanes = return_map_lanes(
+                    &each(|k| &rc[k]),
+                    false,
+                    active,
+                    ReturnTrial {
+                        seq,
+                        h,
+                        g: V::splat(g),
+                        dt,
+                        log_rate: V::splat(warm.log_rate),
+                        rate_ratio: V::splat(warm.rate_ratio),
+                    },
+                );
+                for k in 0..LANES {
+                    let one = models[k]
+                        .return_map_hardened(seq.0[k], h.0[k], g, dt, warm)
+                        .unwrap();
+                    assert!(!lanes.failed[k]);
+                    let want = if active[k] { one.dep } else { 0.0 };
+                    assert_eq!(lanes.dep.0[k], want, "lane {k}");
+                    assert!(want > 0.0 || !active[k], "lane {k} flows");
+                    if active[k] {
+                        assert_eq!(lanes.iterations[k], one.iterations, "lane {k}");
+                        assert_eq!(
+                            lanes.log_rate.0[k].to_bits(),
+                            one.log_rate.to_bits(),
+                            "lane {k}"
+                        );
+                    }
+                }
+            }
+        }
     }
 
     #[test]

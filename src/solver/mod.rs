@@ -35,6 +35,7 @@ pub mod sweep;
 use std::time::Instant;
 
 use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::{Error, Result};
@@ -193,24 +194,45 @@ struct Energies {
 }
 
 /// Kinetic energy and y momentum of the nodes (time-centred velocities; a periodic
-/// mesh's image column is not counted).
+/// mesh's image column is not counted). Rows are summed in parallel, then in order, so
+/// the sums do not depend on the thread count.
 fn kinetic_and_momentum(mesh: &Mesh) -> (f64, f64) {
     let l = mesh.layout;
     let ncols = l.ncols();
     let last = if l.periodic { l.nx } else { ncols };
-    let (mut k, mut p) = (0.0, 0.0);
-    for r in 0..l.nrows() {
-        for n in &mesh.nodes[r * ncols..r * ncols + last] {
-            k += 0.5 * n.mass * (n.vcx * n.vcx + n.vcy * n.vcy);
-            p += n.mass * n.vcy;
-        }
-    }
-    (k, p)
+    let rows = by_rows(&mesh.nodes, ncols, |row| {
+        row[..last].iter().fold((0.0, 0.0), |(k, p), n| {
+            (
+                k + 0.5 * n.mass * (n.vcx * n.vcx + n.vcy * n.vcy),
+                p + n.mass * n.vcy,
+            )
+        })
+    });
+    rows.iter()
+        .fold((0.0, 0.0), |(k, p), &(kr, pr)| (k + kr, p + pr))
 }
 
-/// Internal energy of the zones (J per unit depth).
+/// `f` of each row of `items` (rows of `len`), in parallel when the pool has more than
+/// one thread (the same arithmetic either way).
+fn by_rows<T: Sync, R: Send>(
+    items: &[T],
+    len: usize,
+    f: impl Fn(&[T]) -> R + Sync + Send,
+) -> Vec<R> {
+    if rayon::current_num_threads() > 1 {
+        items.par_chunks(len).map(f).collect()
+    } else {
+        items.chunks(len).map(f).collect()
+    }
+}
+
+/// Internal energy of the zones (J per unit depth), by rows as
+/// [`kinetic_and_momentum`].
 fn internal_energy(mesh: &Mesh) -> f64 {
-    mesh.zones.iter().map(|z| z.mass * z.e).sum()
+    let rows = by_rows(&mesh.zones, mesh.layout.nx, |row| {
+        row.iter().map(|z| z.mass * z.e).sum::<f64>()
+    });
+    rows.iter().sum()
 }
 
 fn energies(mesh: &Mesh) -> Energies {
@@ -220,6 +242,28 @@ fn energies(mesh: &Mesh) -> Energies {
         internal: internal_energy(mesh),
         momentum,
     }
+}
+
+/// The solver's thread pool of `threads` threads (0: one per core), built once per
+/// process and kept: runs in a batch reuse its threads instead of starting new ones.
+fn thread_pool(threads: usize) -> Result<std::sync::Arc<rayon::ThreadPool>> {
+    use std::collections::HashMap;
+    use std::sync::{Arc, Mutex, OnceLock};
+    static POOLS: OnceLock<Mutex<HashMap<usize, Arc<rayon::ThreadPool>>>> = OnceLock::new();
+    let mut pools = POOLS
+        .get_or_init(|| Mutex::new(HashMap::new()))
+        .lock()
+        .unwrap_or_else(|e| e.into_inner());
+    if let Some(p) = pools.get(&threads) {
+        return Ok(p.clone());
+    }
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()
+        .map_err(|e| Error::invalid("solver.threads", e.to_string()))?;
+    let pool = Arc::new(pool);
+    pools.insert(threads, pool.clone());
+    Ok(pool)
 }
 
 /// Run a scene. A run that reaches an invalid state returns
@@ -240,10 +284,7 @@ pub fn simulate_partial(
 ) -> Result<(SimulationResult, Option<Error>)> {
     scene.validate()?;
     let threads = opts.threads.unwrap_or(scene.solver.threads);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads)
-        .build()
-        .map_err(|e| Error::invalid("solver.threads", e.to_string()))?;
+    let pool = thread_pool(threads)?;
     let threads_used = pool.current_num_threads();
     pool.install(|| run(scene, opts, threads_used))
 }

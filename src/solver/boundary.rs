@@ -15,14 +15,14 @@
 //! - **Lateral**: periodic (column `nx` is column 0's image) or symmetric (zero lateral
 //!   velocity on both edge columns), see [`super::step::node_row`].
 
-use super::mesh::{Layout, Node, Zone};
+use super::mesh::{Layout, Node, Zone4};
 use super::step::{advance_node, gather, Steps};
 
 /// Update the two interface node rows; returns the kinetic energy dissipated in node
 /// collisions during this step (J per unit depth).
 pub fn interface_rows(
     l: &Layout,
-    zones: &[Zone],
+    zones: &[Zone4],
     flyer_row: &mut [Node],
     target_row: &mut [Node],
     bonded: &mut [bool],

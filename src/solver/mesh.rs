@@ -12,6 +12,8 @@
 //! Zone corners are numbered counter-clockwise in (x, y): 0 = (i, top), 1 = (i+1, top),
 //! 2 = (i+1, bottom), 3 = (i, bottom), where "top" is the node row of smaller y.
 
+use super::lanes::{LANES, V};
+
 /// A mesh node (aligned to a cache line: it is exactly one).
 #[derive(Debug, Clone, Copy, Default)]
 #[repr(align(64))]
@@ -34,11 +36,9 @@ pub struct Node {
     pub inv_mass: f64,
 }
 
-/// A zone (quadrilateral element; aligned to cache lines, four per zone, so the
-/// threads' rows never share one and timings do not depend on where the allocator put
-/// the mesh).
-#[derive(Debug, Clone, Copy, Default)]
-#[repr(align(64))]
+/// A zone (quadrilateral element): one lane of a [`Zone4`], as the mesh's accessors
+/// give and take it.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
 pub struct Zone {
     /// Material index into the run's material table.
     pub mat: u16,
@@ -84,6 +84,227 @@ pub struct Zone {
     pub fy: [f64; 4],
 }
 
+/// Four consecutive zones of a row, field by field (struct of arrays per four lanes),
+/// as the zone kernel reads and writes them: one vector load or store per field. The
+/// last block of a row holds copies of the row's last zone in its spare lanes; they get
+/// the same inputs and so stay copies (see [`Zones`]). Aligned to cache lines, so the
+/// threads' rows never share one.
+#[derive(Debug, Clone, Copy)]
+#[repr(C, align(64))]
+#[allow(missing_docs)] // the fields of [`Zone`], per lane
+pub struct Zone4 {
+    pub mass: V,
+    pub inv_mass: V,
+    pub area: V,
+    pub rho: V,
+    pub e: V,
+    pub p: V,
+    pub q: V,
+    pub sxx: V,
+    pub syy: V,
+    pub sxy: V,
+    pub eps_p: V,
+    pub eps_pow_n: V,
+    pub log_rate_p: V,
+    pub rate_ratio_p: V,
+    pub c: V,
+    pub hg_power: V,
+    pub fx: [V; 4],
+    pub fy: [V; 4],
+    pub mat: [u16; LANES],
+}
+
+impl Default for Zone4 {
+    fn default() -> Self {
+        Zone4::splat(&Zone::default())
+    }
+}
+
+impl Zone4 {
+    /// `z` in every lane.
+    pub fn splat(z: &Zone) -> Zone4 {
+        let mut b = Zone4 {
+            mass: V::splat(0.0),
+            inv_mass: V::splat(0.0),
+            area: V::splat(0.0),
+            rho: V::splat(0.0),
+            e: V::splat(0.0),
+            p: V::splat(0.0),
+            q: V::splat(0.0),
+            sxx: V::splat(0.0),
+            syy: V::splat(0.0),
+            sxy: V::splat(0.0),
+            eps_p: V::splat(0.0),
+            eps_pow_n: V::splat(0.0),
+            log_rate_p: V::splat(0.0),
+            rate_ratio_p: V::splat(0.0),
+            c: V::splat(0.0),
+            hg_power: V::splat(0.0),
+            fx: [V::splat(0.0); 4],
+            fy: [V::splat(0.0); 4],
+            mat: [0; LANES],
+        };
+        for k in 0..LANES {
+            b.set(k, z);
+        }
+        b
+    }
+
+    /// Lane `k`.
+    pub fn get(&self, k: usize) -> Zone {
+        Zone {
+            mat: self.mat[k],
+            mass: self.mass.0[k],
+            inv_mass: self.inv_mass.0[k],
+            area: self.area.0[k],
+            rho: self.rho.0[k],
+            e: self.e.0[k],
+            p: self.p.0[k],
+            q: self.q.0[k],
+            sxx: self.sxx.0[k],
+            syy: self.syy.0[k],
+            sxy: self.sxy.0[k],
+            eps_p: self.eps_p.0[k],
+            eps_pow_n: self.eps_pow_n.0[k],
+            log_rate_p: self.log_rate_p.0[k],
+            rate_ratio_p: self.rate_ratio_p.0[k],
+            c: self.c.0[k],
+            hg_power: self.hg_power.0[k],
+            fx: self.fx.map(|f| f.0[k]),
+            fy: self.fy.map(|f| f.0[k]),
+        }
+    }
+
+    /// Set lane `k` to `z`.
+    pub fn set(&mut self, k: usize, z: &Zone) {
+        self.mat[k] = z.mat;
+        self.mass.0[k] = z.mass;
+        self.inv_mass.0[k] = z.inv_mass;
+        self.area.0[k] = z.area;
+        self.rho.0[k] = z.rho;
+        self.e.0[k] = z.e;
+        self.p.0[k] = z.p;
+        self.q.0[k] = z.q;
+        self.sxx.0[k] = z.sxx;
+        self.syy.0[k] = z.syy;
+        self.sxy.0[k] = z.sxy;
+        self.eps_p.0[k] = z.eps_p;
+        self.eps_pow_n.0[k] = z.eps_pow_n;
+        self.log_rate_p.0[k] = z.log_rate_p;
+        self.rate_ratio_p.0[k] = z.rate_ratio_p;
+        self.c.0[k] = z.c;
+        self.hg_power.0[k] = z.hg_power;
+        for a in 0..4 {
+            self.fx[a].0[k] = z.fx[a];
+            self.fy[a].0[k] = z.fy[a];
+        }
+    }
+}
+
+/// All zones, row-major in blocks of four ([`Zone4`]): row `jz` is blocks
+/// `jz·nb .. (jz+1)·nb`, `nb = ⌈nx/4⌉`, zone `(jz, i)` is lane `i mod 4` of block
+/// `jz·nb + i/4`. Zones are read and written through [`Zones::get`] and
+/// [`Zones::set`], which keep the spare lanes of a row's last block copies of its last
+/// zone.
+#[derive(Debug, Clone)]
+pub struct Zones {
+    nx: usize,
+    nb: usize,
+    rows: usize,
+    blocks: Vec<Zone4>,
+}
+
+impl Zones {
+    /// `rows` rows of `nx` zones, all `Zone::default()`.
+    pub fn new(nx: usize, rows: usize) -> Zones {
+        let nb = nx.div_ceil(LANES);
+        Zones {
+            nx,
+            nb,
+            rows,
+            blocks: vec![Zone4::default(); nb * rows],
+        }
+    }
+
+    /// Zones per row.
+    pub fn nx(&self) -> usize {
+        self.nx
+    }
+
+    /// Blocks per row.
+    pub fn blocks_per_row(&self) -> usize {
+        self.nb
+    }
+
+    /// Number of zones.
+    pub fn len(&self) -> usize {
+        self.nx * self.rows
+    }
+
+    /// Whether there are no zones.
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Zone `i` of row `jz`.
+    #[inline]
+    pub fn get(&self, jz: usize, i: usize) -> Zone {
+        self.blocks[jz * self.nb + i / LANES].get(i % LANES)
+    }
+
+    /// Set zone `i` of row `jz` (and the spare lanes after the row's last zone).
+    pub fn set(&mut self, jz: usize, i: usize, z: &Zone) {
+        let b = &mut self.blocks[jz * self.nb + i / LANES];
+        b.set(i % LANES, z);
+        if i + 1 == self.nx {
+            for k in i % LANES + 1..LANES {
+                b.set(k, z);
+            }
+        }
+    }
+
+    /// Change every zone with `f(row, column, zone)`.
+    pub fn update(&mut self, mut f: impl FnMut(usize, usize, &mut Zone)) {
+        for jz in 0..self.rows {
+            for i in 0..self.nx {
+                let mut z = self.get(jz, i);
+                f(jz, i, &mut z);
+                self.set(jz, i, &z);
+            }
+        }
+    }
+
+    /// The blocks, row-major.
+    pub fn blocks(&self) -> &[Zone4] {
+        &self.blocks
+    }
+
+    /// The blocks, row-major, mutable (the kernel keeps the spare lanes copies).
+    pub fn blocks_mut(&mut self) -> &mut [Zone4] {
+        &mut self.blocks
+    }
+
+    /// `f(block, lane)` summed over each row's zones in order, then over the rows in
+    /// order; in parallel over rows when the pool has more than one thread (the same
+    /// arithmetic either way).
+    pub fn sum_rows(&self, f: impl Fn(&Zone4, usize) -> f64 + Sync + Send) -> f64 {
+        use rayon::prelude::*;
+        let nx = self.nx;
+        let row = |blocks: &[Zone4]| -> f64 {
+            (0..nx)
+                .map(|i| f(&blocks[i / LANES], i % LANES))
+                .sum::<f64>()
+        };
+        let nb = self.nb.max(1);
+        let rows: Vec<f64> = if rayon::current_num_threads() > 1 {
+            self.blocks.par_chunks(nb).map(row).collect()
+        } else {
+            self.blocks.chunks(nb).map(row).collect()
+        };
+        rows.iter().sum()
+    }
+}
+
 /// Index layout of the mesh (see the module docs); `Copy` so kernels can hold it while
 /// the node and zone arrays are borrowed separately.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -109,8 +330,8 @@ pub struct Mesh {
     pub width_m: f64,
     /// Nodes, row-major, `nx + 1` per row, `nyf + nyt + 2` rows.
     pub nodes: Vec<Node>,
-    /// Zones, row-major, `nx` per row, `nyf + nyt` rows.
-    pub zones: Vec<Zone>,
+    /// Zones, `nx` per row, `nyf + nyt` rows.
+    pub zones: Zones,
     /// Interface node pairs currently bonded.
     pub bonded: Vec<bool>,
 }
@@ -232,7 +453,7 @@ impl Mesh {
             cell_m,
             width_m,
             nodes: Vec::new(),
-            zones: Vec::new(),
+            zones: Zones::new(nx, l.nzrows()),
             bonded: vec![true; nx + 1],
         };
         let (nrows, ncols) = (l.nrows(), l.ncols());
@@ -255,29 +476,25 @@ impl Mesh {
             }
         }
         let area = cell_m * cell_m;
-        m.zones = vec![Zone::default(); l.nzrows() * nx];
-        for jz in 0..l.nzrows() {
-            for i in 0..nx {
-                let mat = if jz < nyf {
-                    flyer_mat
-                } else {
-                    target_mat[(jz - nyf) * nx + i]
-                };
-                let z = &mut m.zones[jz * nx + i];
-                z.mat = mat;
-                z.rho = rho0[mat as usize];
-                z.area = area;
-                z.mass = z.rho * area;
-                z.inv_mass = 1.0 / z.mass;
-            }
-        }
+        m.zones.update(|jz, i, z| {
+            let mat = if jz < nyf {
+                flyer_mat
+            } else {
+                target_mat[(jz - nyf) * nx + i]
+            };
+            z.mat = mat;
+            z.rho = rho0[mat as usize];
+            z.area = area;
+            z.mass = z.rho * area;
+            z.inv_mass = 1.0 / z.mass;
+        });
         // Lumped nodal masses: a quarter of each adjacent zone.
         for r in 0..nrows {
             for i in 0..ncols {
                 let mut mass = 0.0;
                 for jz in [l.zone_below(r), l.zone_above(r)].into_iter().flatten() {
                     for iz in [l.left_zone(i), l.right_zone(i)].into_iter().flatten() {
-                        mass += 0.25 * m.zones[jz * nx + iz].mass;
+                        mass += 0.25 * m.zones.get(jz, iz).mass;
                     }
                 }
                 let n = &mut m.nodes[r * ncols + i];
@@ -299,7 +516,10 @@ mod tests {
         let (nx, nyf, nyt) = (3, 2, 4);
         let mats = vec![0u16; nx * nyt];
         let m = Mesh::new(nx, nyf, nyt, 1e-3, false, 0, &mats, &[1000.0], 1.0);
-        let zm: f64 = m.zones.iter().map(|z| z.mass).sum();
+        let zm: f64 = (0..m.layout.nzrows())
+            .flat_map(|jz| (0..nx).map(move |i| (jz, i)))
+            .map(|(jz, i)| m.zones.get(jz, i).mass)
+            .sum();
         let nm: f64 = m.nodes.iter().map(|n| n.mass).sum();
         assert!((zm - nm).abs() < 1e-12 * zm);
         // Periodic: column nx duplicates column 0, so count columns 0..nx only.

@@ -229,10 +229,7 @@ fn by_rows<T: Sync, R: Send>(
 /// Internal energy of the zones (J per unit depth), by rows as
 /// [`kinetic_and_momentum`].
 fn internal_energy(mesh: &Mesh) -> f64 {
-    let rows = by_rows(&mesh.zones, mesh.layout.nx, |row| {
-        row.iter().map(|z| z.mass * z.e).sum::<f64>()
-    });
-    rows.iter().sum()
+    mesh.zones.sum_rows(|b, k| b.mass.0[k] * b.e.0[k])
 }
 
 fn energies(mesh: &Mesh) -> Energies {
@@ -381,9 +378,9 @@ fn run(
     let v0 = scene.impact.velocity_mps;
     let mut mesh = Mesh::new(nx, nyf, nyt, cell, periodic, 0, &target_mat, &rho0, v0);
     let mut rate0 = 0.0f64;
-    for z in mesh.zones.iter_mut() {
+    mesh.zones.update(|_, _, z| {
         rate0 = rate0.max(step::init_zone(z, &zmats[z.mat as usize], &ph, cell));
-    }
+    });
     let l = mesh.layout;
     let end_time = scene.end_time_s(mats[1].eos.c0_mps);
     let interval = sv.output_interval_s;
@@ -490,7 +487,7 @@ fn run(
                 Some(rate)
             }
             Err((i, jz, f)) => {
-                let mat = &mats[mesh.zones[jz * nx + i].mat as usize].name;
+                let mat = &mats[mesh.zones.get(jz, i).mat as usize].name;
                 let (part, row) = if jz < nyf {
                     ("flyer", jz)
                 } else {

@@ -31,7 +31,7 @@ pub fn snapshot(mesh: &Mesh, t: f64, dt_next: f64) -> Snapshot {
     for jz in 0..l.nzrows() {
         let r = l.top_row(jz);
         for i in 0..l.nx {
-            let z = &mesh.zones[jz * l.nx + i];
+            let z = mesh.zones.get(jz, i);
             let c = [
                 &mesh.nodes[r * ncols + i],
                 &mesh.nodes[r * ncols + i + 1],

@@ -34,7 +34,7 @@
 use super::lanes::{corners4, each, Mask, LANES, V};
 use super::material::strength::{return_map_lanes, HardeningLaw, ReturnConstants, ReturnTrial};
 use super::material::{EosKernel, MieGruneisen, StrengthModel};
-use super::mesh::{Layout, Node, Zone};
+use super::mesh::{Layout, Node, Zone, Zone4};
 
 /// Per-material data used by the zone kernel; build it with [`ZoneMaterial::new`], which
 /// precomputes the derived constants.
@@ -270,16 +270,19 @@ pub fn update_zone(
     m: &ZoneMaterial,
     ph: &Physics,
 ) -> Result<f64, ZoneFailure> {
-    let mat = z.mat;
-    z.mat = 0;
+    let mut b = Zone4::splat(&Zone { mat: 0, ..*z });
     let r = update_zones(
-        std::slice::from_mut(z),
+        &mut b,
+        1,
         &Corners::splat(xn, yn, vx, vy),
         dt,
         std::slice::from_ref(m),
         ph,
     );
-    z.mat = mat;
+    *z = Zone {
+        mat: z.mat,
+        ..b.get(0)
+    };
     r.map(|rate| rate.0[0]).map_err(|(_, f)| f)
 }
 
@@ -301,21 +304,18 @@ pub fn update_zone(
 #[inline(always)]
 #[allow(clippy::needless_range_loop)]
 pub fn update_zones(
-    zones: &mut [Zone],
+    zb: &mut Zone4,
+    n: usize,
     c: &Corners,
     dt: f64,
     mats: &[ZoneMaterial],
     ph: &Physics,
 ) -> Result<V, (usize, ZoneFailure)> {
-    let n = zones.len().min(LANES);
-    debug_assert!(n >= 1);
+    debug_assert!((1..=LANES).contains(&n));
     let zero = V::splat(0.0);
-    // Lane k reads zone min(k, n − 1).
-    let zs: [&Zone; LANES] = each(|k| &zones[k.min(n - 1)]);
-    let mk: [&ZoneMaterial; LANES] = each(|k| &mats[zs[k].mat as usize]);
-    let zv = |f: fn(&Zone) -> f64| V::from_fn(|k| f(zs[k]));
+    let mk: [&ZoneMaterial; LANES] = each(|k| &mats[zb.mat[k] as usize]);
     // Material constants per lane: broadcast when the lanes share a material (the rule).
-    let same = mk.iter().all(|m| std::ptr::eq(*m, mk[0]));
+    let same = zb.mat.iter().all(|&m| m == zb.mat[0]);
     let mv = |f: fn(&ZoneMaterial) -> f64| {
         if same {
             V::splat(f(mk[0]))
@@ -352,19 +352,19 @@ pub fn update_zones(
     let dneg = d.min(zero); // compression part of the divergence
     let an = qn.area();
     let tangle = tangled(&c.x, &c.y);
-    let mass = zv(|z| z.mass);
-    let inv_mass = zv(|z| z.inv_mass);
+    let mass = zb.mass;
+    let inv_mass = zb.inv_mass;
     let ia = 1.0 / an;
     let rho_new = mass * ia;
     let v_new = an * inv_mass;
 
     // Artificial viscosity at n+½ (ρ and l² = A of the mid-step zone).
-    let c_old = zv(|z| z.c);
+    let c_old = zb.c;
     let q = mass * inv * (ph.cq * ph.cq * am * dneg * dneg - ph.cl * am.sqrt() * c_old * dneg);
 
     // Deviatoric stress: Jaumann trial, then the radial return of the yielding lanes.
     let g = mv(|m| m.g);
-    let (sxx0, syy0, sxy0) = (zv(|z| z.sxx), zv(|z| z.syy), zv(|z| z.sxy));
+    let (sxx0, syy0, sxy0) = (zb.sxx, zb.syy, zb.sxy);
     let dm = d * (1.0 / 3.0);
     let g2 = 2.0 * g * dt;
     let sxx = sxx0 + g2 * (dxx - dm) + 2.0 * w * sxy0 * dt;
@@ -374,15 +374,16 @@ pub fn update_zones(
     let j2 = 1.5 * (sxx * sxx + syy * syy + szz * szz + 2.0 * sxy * sxy);
     let has_g = g.gt(zero);
     let plastic = j2.gt(mv(|m| m.elastic_limit_sq));
-    let yielding: Mask = each(|k| k < n && has_g[k] && plastic[k]);
+    // Every lane, the spare ones too: they must stay copies of the row's last zone.
+    let yielding: Mask = each(|k| has_g[k] && plastic[k]);
     let mut flow = Flow {
         sxx,
         syy,
         sxy,
-        eps_p: zv(|z| z.eps_p),
-        eps_pow: zv(|z| z.eps_pow_n),
-        log_rate: zv(|z| z.log_rate_p),
-        rate_ratio: zv(|z| z.rate_ratio_p),
+        eps_p: zb.eps_p,
+        eps_pow: zb.eps_pow_n,
+        log_rate: zb.log_rate_p,
+        rate_ratio: zb.rate_ratio_p,
     };
     let not_converged = if yielding.iter().any(|&y| y) {
         radial_return_lanes(&mk, same, yielding, g, dt, j2, &mut flow)
@@ -405,11 +406,11 @@ pub fn update_zones(
         * am
         * inv_mass
         * (0.5 * (sxx + sxx0) * dxx + 0.5 * (syy + syy0) * dyy + (sxy + sxy0) * dxy);
-    let de_hg = zv(|z| z.hg_power) * dt * inv_mass;
+    let de_hg = zb.hg_power * dt * inv_mass;
 
     // Energy and pressure, exact for p = A(ρ) + B(ρ) e (Mie-Grüneisen, see
     // `EosKernel::linear_in_e_with_slopes`, here branch-free: η⁺ = max(η, 0)).
-    let dv = (an - zv(|z| z.area)) * inv_mass;
+    let dv = (an - zb.area) * inv_mass;
     let (r0, k0, s) = (
         mv(|m| m.eos_kernel.r0),
         mv(|m| m.eos_kernel.k0),
@@ -429,8 +430,8 @@ pub fn update_zones(
     let pa = p_h - gr * eh;
     let dpa = (dp_h - gr * deh) * deta - b * eh;
     let (pb, dpb) = (gr, b);
-    let e0 = zv(|z| z.e) + de_dev + de_hg;
-    let p_old = zv(|z| z.p);
+    let e0 = zb.e + de_dev + de_hg;
+    let p_old = zb.p;
     let e_free = (e0 - (0.5 * (p_old + pa) + q) * dv) / (1.0 + 0.5 * pb * dv);
     let p_free = pa + pb * e_free;
     let p_min = mv(|m| m.p_min);
@@ -525,24 +526,22 @@ pub fn update_zones(
             return Err((k, r));
         }
     }
-    for (k, z) in zones.iter_mut().take(n).enumerate() {
-        z.area = an.0[k];
-        z.rho = rho_new.0[k];
-        z.e = e.0[k];
-        z.p = p.0[k];
-        z.q = q.0[k];
-        z.sxx = sxx.0[k];
-        z.syy = syy.0[k];
-        z.sxy = sxy.0[k];
-        z.eps_p = eps_p.0[k];
-        z.eps_pow_n = eps_pow.0[k];
-        z.log_rate_p = log_rate.0[k];
-        z.rate_ratio_p = rate_ratio.0[k];
-        z.c = cs.0[k];
-        z.hg_power = hg_power.0[k];
-        z.fx = fx.map(|f| f.0[k]);
-        z.fy = fy.map(|f| f.0[k]);
-    }
+    zb.area = an;
+    zb.rho = rho_new;
+    zb.e = e;
+    zb.p = p;
+    zb.q = q;
+    zb.sxx = sxx;
+    zb.syy = syy;
+    zb.sxy = sxy;
+    zb.eps_p = eps_p;
+    zb.eps_pow_n = eps_pow;
+    zb.log_rate_p = log_rate;
+    zb.rate_ratio_p = rate_ratio;
+    zb.c = cs;
+    zb.hg_power = hg_power;
+    zb.fx = fx;
+    zb.fy = fy;
     Ok(rate)
 }
 
@@ -658,7 +657,7 @@ fn radial_return_avx2(
 /// multiply-add on its own, and division and square root are correctly rounded, so both
 /// builds give bit-identical results.
 pub fn update_row(
-    row: &mut [Zone],
+    row: &mut [Zone4],
     top: &[Node],
     bot: &[Node],
     dt: f64,
@@ -678,7 +677,7 @@ pub fn update_row(
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn update_row_avx2(
-    row: &mut [Zone],
+    row: &mut [Zone4],
     top: &[Node],
     bot: &[Node],
     dt: f64,
@@ -690,7 +689,7 @@ fn update_row_avx2(
 
 #[inline(always)]
 fn update_row_lanes(
-    row: &mut [Zone],
+    row: &mut [Zone4],
     top: &[Node],
     bot: &[Node],
     dt: f64,
@@ -698,12 +697,13 @@ fn update_row_lanes(
     ph: &Physics,
 ) -> Result<f64, (usize, ZoneFailure)> {
     let mut rmax = 0.0f64;
-    for (j, chunk) in row.chunks_mut(LANES).enumerate() {
+    let nx = top.len() - 1;
+    for (j, block) in row.iter_mut().enumerate() {
         let i0 = j * LANES;
-        let n = chunk.len();
+        let n = (nx - i0).min(LANES);
         let c = Corners::of_row(top, bot, i0, n);
-        let rate = update_zones(chunk, &c, dt, mats, ph).map_err(|(k, f)| (i0 + k, f))?;
-        // Lanes past `n` repeat a zone without its radial return: not counted.
+        let rate = update_zones(block, n, &c, dt, mats, ph).map_err(|(k, f)| (i0 + k, f))?;
+        // Lanes past `n` repeat the last zone: not counted.
         rmax = rate.0[..n].iter().fold(rmax, |a, &b| a.max(b));
     }
     Ok(rmax)
@@ -712,34 +712,29 @@ fn update_row_lanes(
 /// Sum of corner forces on node `(r, i)` from the adjacent zones; `zones` holds the
 /// zone rows from `zrow0` on.
 #[inline]
-pub fn gather(l: &Layout, zones: &[Zone], zrow0: usize, r: usize, i: usize) -> (f64, f64) {
-    let nx = l.nx;
+pub fn gather(l: &Layout, zones: &[Zone4], zrow0: usize, r: usize, i: usize) -> (f64, f64) {
+    let nb = l.nx.div_ceil(LANES);
     let (mut fx, mut fy) = (0.0, 0.0);
+    let mut add = |jz: usize, iz: usize, a: usize| {
+        let z = &zones[(jz - zrow0) * nb + iz / LANES];
+        fx += z.fx[a].0[iz % LANES];
+        fy += z.fy[a].0[iz % LANES];
+    };
     if let Some(jz) = l.zone_below(r) {
-        let jz = jz - zrow0;
         // This node is corner 0 of the zone to its right, corner 1 of the one to its left.
         if let Some(iz) = l.right_zone(i) {
-            let z = &zones[jz * nx + iz];
-            fx += z.fx[0];
-            fy += z.fy[0];
+            add(jz, iz, 0);
         }
         if let Some(iz) = l.left_zone(i) {
-            let z = &zones[jz * nx + iz];
-            fx += z.fx[1];
-            fy += z.fy[1];
+            add(jz, iz, 1);
         }
     }
     if let Some(jz) = l.zone_above(r) {
-        let jz = jz - zrow0;
         if let Some(iz) = l.right_zone(i) {
-            let z = &zones[jz * nx + iz];
-            fx += z.fx[3];
-            fy += z.fy[3];
+            add(jz, iz, 3);
         }
         if let Some(iz) = l.left_zone(i) {
-            let z = &zones[jz * nx + iz];
-            fx += z.fx[2];
-            fy += z.fy[2];
+            add(jz, iz, 2);
         }
     }
     (fx, fy)
@@ -772,16 +767,29 @@ pub fn advance_node(n: &mut Node, fx: f64, fy: f64, fix_x: bool, s: Steps) {
     n.y += n.vy * s.next;
 }
 
+/// Corner `a`'s x force of zone `i` in a row of blocks.
+#[inline(always)]
+fn fx_of(row: &[Zone4], i: usize, a: usize) -> f64 {
+    row[i / LANES].fx[a].0[i % LANES]
+}
+
+/// Corner `a`'s y force of zone `i` in a row of blocks.
+#[inline(always)]
+fn fy_of(row: &[Zone4], i: usize, a: usize) -> f64 {
+    row[i / LANES].fy[a].0[i % LANES]
+}
+
 /// Node update of one whole row that has no interface coupling (`zones` from zone row
 /// `zrow0` on).
 ///
 /// The interior columns (both neighbouring zone columns present) take a branch-free
 /// path that sums the corner forces in the same order as [`gather`], so every node gets
 /// the same bits either way; the two edge columns go through [`gather`].
-pub fn node_row(l: &Layout, zones: &[Zone], zrow0: usize, r: usize, row: &mut [Node], s: Steps) {
+pub fn node_row(l: &Layout, zones: &[Zone4], zrow0: usize, r: usize, row: &mut [Node], s: Steps) {
     let (nx, ncols) = (l.nx, l.ncols());
+    let nb = nx.div_ceil(LANES);
     let zone_row =
-        |jz: Option<usize>| jz.map(|jz| &zones[(jz - zrow0) * nx..(jz - zrow0 + 1) * nx]);
+        |jz: Option<usize>| jz.map(|jz| &zones[(jz - zrow0) * nb..(jz - zrow0 + 1) * nb]);
     let (below, above) = (zone_row(l.zone_below(r)), zone_row(l.zone_above(r)));
     for i in [0, nx] {
         if i < ncols {
@@ -799,22 +807,24 @@ pub fn node_row(l: &Layout, zones: &[Zone], zrow0: usize, r: usize, row: &mut [N
     match (below, above) {
         (Some(b), Some(a)) => {
             for (k, n) in interior.iter_mut().enumerate() {
-                let fx = 0.0 + b[k + 1].fx[0] + b[k].fx[1] + a[k + 1].fx[3] + a[k].fx[2];
-                let fy = 0.0 + b[k + 1].fy[0] + b[k].fy[1] + a[k + 1].fy[3] + a[k].fy[2];
+                let fx = 0.0 + fx_of(b, k + 1, 0) + fx_of(b, k, 1);
+                let fx = fx + fx_of(a, k + 1, 3) + fx_of(a, k, 2);
+                let fy = 0.0 + fy_of(b, k + 1, 0) + fy_of(b, k, 1);
+                let fy = fy + fy_of(a, k + 1, 3) + fy_of(a, k, 2);
                 advance_node(n, fx, fy, false, s);
             }
         }
         (Some(b), None) => {
             for (k, n) in interior.iter_mut().enumerate() {
-                let fx = 0.0 + b[k + 1].fx[0] + b[k].fx[1];
-                let fy = 0.0 + b[k + 1].fy[0] + b[k].fy[1];
+                let fx = 0.0 + fx_of(b, k + 1, 0) + fx_of(b, k, 1);
+                let fy = 0.0 + fy_of(b, k + 1, 0) + fy_of(b, k, 1);
                 advance_node(n, fx, fy, false, s);
             }
         }
         (None, Some(a)) => {
             for (k, n) in interior.iter_mut().enumerate() {
-                let fx = 0.0 + a[k + 1].fx[3] + a[k].fx[2];
-                let fy = 0.0 + a[k + 1].fy[3] + a[k].fy[2];
+                let fx = 0.0 + fx_of(a, k + 1, 3) + fx_of(a, k, 2);
+                let fy = 0.0 + fy_of(a, k + 1, 3) + fy_of(a, k, 2);
                 advance_node(n, fx, fy, false, s);
             }
         }
@@ -830,6 +840,7 @@ pub fn node_row(l: &Layout, zones: &[Zone], zrow0: usize, r: usize, row: &mut [N
 #[allow(clippy::unwrap_used)]
 mod tests {
     use super::*;
+    use crate::solver::mesh::Zones;
 
     fn pmma() -> ZoneMaterial {
         ZoneMaterial::new(
@@ -925,31 +936,34 @@ mod tests {
                 ..Default::default()
             })
             .collect();
-        let mut row: Vec<Zone> = (0..nx).map(|_| zone_at_rest(h, &m)).collect();
-        for z in row.iter_mut() {
-            z.sxy = 300e6;
-        }
+        let mut z0 = zone_at_rest(h, &m);
+        z0.sxy = 300e6;
+        let mut row = Zones::new(nx, 1);
+        row.update(|_, _, z| *z = z0);
         let mut a = row.clone();
-        let ra = update_row_lanes(&mut a, &top, &bot, 1e-8, &[m], &PH).unwrap();
+        let ra = update_row_lanes(a.blocks_mut(), &top, &bot, 1e-8, &[m], &PH).unwrap();
         assert!(
-            a.iter().any(|z| z.eps_p > 0.0),
+            (0..nx).any(|i| a.get(0, i).eps_p > 0.0),
             "the test must exercise plasticity"
         );
         let mut b = row.clone();
-        let rb = update_row(&mut b, &top, &bot, 1e-8, &[m], &PH).unwrap();
+        let rb = update_row(b.blocks_mut(), &top, &bot, 1e-8, &[m], &PH).unwrap();
         assert_eq!(ra.to_bits(), rb.to_bits());
-        for (za, zb) in a.iter().zip(&b) {
-            let bits = |z: &Zone| {
-                [
-                    z.e, z.p, z.q, z.sxx, z.syy, z.sxy, z.eps_p, z.c, z.fx[2], z.fy[1],
-                ]
-                .map(f64::to_bits)
-            };
-            assert_eq!(bits(za), bits(zb));
+        let bits = |z: &Zone| {
+            [
+                z.e, z.p, z.q, z.sxx, z.syy, z.sxy, z.eps_p, z.c, z.fx[2], z.fy[1],
+            ]
+            .map(f64::to_bits)
+        };
+        for i in 0..nx {
+            assert_eq!(bits(&a.get(0, i)), bits(&b.get(0, i)));
         }
+        // The spare lane after the last zone (7 zones in two blocks) is still its copy.
+        assert_eq!(bits(&a.blocks()[1].get(3)), bits(&a.get(0, nx - 1)));
         // And lane-wise the same as one zone at a time.
-        for (i, za) in a.iter().enumerate() {
-            let mut z = row[i];
+        for i in 0..nx {
+            let za = a.get(0, i);
+            let mut z = row.get(0, i);
             let c = [&top[i], &top[i + 1], &bot[i + 1], &bot[i]];
             update_zone(
                 &mut z,
@@ -979,13 +993,15 @@ mod tests {
             nyt: 3,
             periodic: true,
         };
-        let mut zones = vec![Zone::default(); l.nzrows() * l.nx];
-        for (k, z) in zones.iter_mut().enumerate() {
+        let mut zones = Zones::new(l.nx, l.nzrows());
+        zones.update(|jz, i, z| {
+            let k = jz * l.nx + i;
             for a in 0..4 {
                 z.fx[a] = ((k * 7 + a * 3) as f64 * 0.37).sin() * 1e3;
                 z.fy[a] = ((k * 5 + a * 11) as f64 * 0.23).cos() * 1e3;
             }
-        }
+        });
+        let zones = zones.blocks();
         let s = Steps {
             prev: 1e-9,
             next: 1.1e-9,
@@ -1003,10 +1019,10 @@ mod tests {
                     ..Default::default()
                 };
                 let mut row = vec![node; l.ncols()];
-                node_row(&l, &zones, 0, r, &mut row, s);
+                node_row(&l, zones, 0, r, &mut row, s);
                 for (i, n) in row.iter().enumerate() {
                     let mut want = node;
-                    let (fx, fy) = gather(&l, &zones, 0, r, i);
+                    let (fx, fy) = gather(&l, zones, 0, r, i);
                     advance_node(&mut want, fx, fy, !periodic && (i == 0 || i == l.nx), s);
                     assert_eq!(
                         (n.vx.to_bits(), n.vy.to_bits(), n.x.to_bits()),

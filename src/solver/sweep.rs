@@ -20,7 +20,8 @@
 use rayon::prelude::*;
 
 use super::boundary;
-use super::mesh::{Layout, Mesh, Node, Zone};
+use super::lanes::LANES;
+use super::mesh::{Layout, Mesh, Node, Zone4};
 use super::step::{self, Physics, Steps, ZoneFailure, ZoneMaterial};
 
 /// Zone rows per block, at least, so a block's work outweighs its scheduling.
@@ -81,8 +82,8 @@ struct Block<'a> {
     bottom: &'a [Node],
     /// First node row of `bottom`.
     bottom_row: usize,
-    /// Zone rows `[z0, z1)`.
-    zones: &'a mut [Zone],
+    /// Zone rows `[z0, z1)` (blocks of four).
+    zones: &'a mut [Zone4],
 }
 
 impl Block<'_> {
@@ -95,7 +96,7 @@ impl Block<'_> {
         mats: &[ZoneMaterial],
         ph: &Physics,
     ) -> Result<f64, (usize, usize, ZoneFailure)> {
-        let (nx, ncols) = (l.nx, l.ncols());
+        let (nb, ncols) = (l.nx.div_ceil(LANES), l.ncols());
         let Block {
             z0,
             z1,
@@ -129,9 +130,9 @@ impl Block<'_> {
                     &piece[(r - r0) * ncols..(r - r0 + 1) * ncols]
                 };
                 let tr = l.top_row(jz);
-                let k = (jz - z0) * nx;
+                let k = (jz - z0) * nb;
                 let rate = step::update_row(
-                    &mut zones[k..k + nx],
+                    &mut zones[k..k + nb],
                     row(tr),
                     row(tr + 1),
                     s.next,
@@ -159,7 +160,7 @@ pub fn sweep(
     ph: &Physics,
 ) -> Result<(f64, f64), (usize, usize, ZoneFailure)> {
     let l = mesh.layout;
-    let (nx, ncols, nz) = (l.nx, l.ncols(), l.nzrows());
+    let (nb, ncols, nz) = (l.nx.div_ceil(LANES), l.ncols(), l.nzrows());
     let Mesh {
         nodes,
         zones,
@@ -192,7 +193,7 @@ pub fn sweep(
 
     // Block-start units first (they read the zone row above their block), in
     // parallel: each writes only its own rows, the interface unit its bonding state.
-    let all_zones: &[Zone] = zones;
+    let all_zones: &[Zone4] = zones.blocks();
     let lost: f64 = starts_units
         .par_iter_mut()
         .with_max_len(1)
@@ -211,10 +212,10 @@ pub fn sweep(
     // The blocks: own rows mutable, the start units on either side shared.
     let tops: Vec<(&[Node], usize)> = starts_units.iter().map(|u| (&*u.rows, u.row)).collect();
     let mut blocks = Vec::with_capacity(starts.len());
-    let mut zones_rest: &mut [Zone] = zones;
+    let mut zones_rest: &mut [Zone4] = zones.blocks_mut();
     for (b, ((mid, mid_row), &z0)) in mids.into_iter().zip(starts).enumerate() {
         let z1 = starts.get(b + 1).copied().unwrap_or(nz);
-        let (zb, rest) = std::mem::take(&mut zones_rest).split_at_mut((z1 - z0) * nx);
+        let (zb, rest) = std::mem::take(&mut zones_rest).split_at_mut((z1 - z0) * nb);
         zones_rest = rest;
         let (bottom, bottom_row) = tops.get(b + 1).copied().unwrap_or((&[], usize::MAX));
         blocks.push(Block {
@@ -268,9 +269,9 @@ mod tests {
             cfl: 0.5,
         };
         let mut rate = 0.0f64;
-        for z in mesh.zones.iter_mut() {
+        mesh.zones.update(|_, _, z| {
             rate = rate.max(step::init_zone(z, &zm[z.mat as usize], &ph, cell));
-        }
+        });
         let mut s = Steps {
             prev: 0.0,
             next: 0.0,
@@ -299,8 +300,11 @@ mod tests {
             for (a, b) in coarse.nodes.iter().zip(&other.nodes) {
                 assert_eq!((a.x, a.y, a.vx, a.vy), (b.x, b.y, b.vx, b.vy));
             }
-            for (a, b) in coarse.zones.iter().zip(&other.zones) {
-                assert_eq!((a.e, a.p, a.sxx, a.sxy), (b.e, b.p, b.sxx, b.sxy));
+            for jz in 0..l.nzrows() {
+                for i in 0..l.nx {
+                    let (a, b) = (coarse.zones.get(jz, i), other.zones.get(jz, i));
+                    assert_eq!((a.e, a.p, a.sxx, a.sxy), (b.e, b.p, b.sxx, b.sxy));
+                }
             }
         }
         // The shock has entered the target: the test compares moving material.

@@ -297,10 +297,11 @@ pub fn update_zone(
 /// corner forces (see the module docs). The lanes run branch-free (selects for the
 /// compression-only viscosity, the EOS's tension branch and the pressure cutoff); the
 /// radial return of the plastically loaded lanes runs out of line, all four lanes at
-/// once ([`radial_return`]). Written for few
-/// long-latency operations: the inverse mass is stored, density and specific volume
-/// come from the area by multiplication, the EOS costs one division, the elastic test
-/// compares squares, and the time-step limit is a rate.
+/// once (`radial_return`). Written for few long-latency operations: the inverse mass
+/// is stored, density and specific volume come from the area by multiplication, the
+/// EOS costs one division, the elastic test compares squares, and the time-step limit
+/// is a rate. `zb` holds the zones (lanes past `n` are the spare copies of a row's
+/// last zone, updated alike).
 #[inline(always)]
 #[allow(clippy::needless_range_loop)]
 pub fn update_zones(

@@ -119,7 +119,7 @@ pub const SERIES_TERMS: usize = 10;
 /// `Σ_{k>K} |C(n,k)| x^k ≤ |C(n,K+1)| x^{K+1}/(1 − x)` (the `|C(n,k)|` do not grow
 /// once `k > n`) is kept below it, so even ten thousand steps of one zone stay within
 /// `1e-9` of the exact power.
-const SERIES_TOLERANCE: f64 = 1e-13;
+pub const SERIES_TOLERANCE: f64 = 1e-13;
 
 /// Upper limit of the series' relative increment, whatever `n`.
 const SERIES_MAX_X: f64 = 0.1;
@@ -218,16 +218,16 @@ impl HardeningLaw {
 
 /// Newton step in ξ below which the iteration stops: the error after it is of order
 /// its square, ~1e-10 in ξ, i.e. a relative error of 1e-10 in `Δεp`.
-const FINAL_STEP: f64 = 1e-5;
+pub const FINAL_STEP: f64 = 1e-5;
 
 /// Halley step in ξ below which the iteration stops: the error after it is of order
 /// its cube, `|f'''/6f' − (f''/2f')²| δ³ ≤ 0.42 δ³ ≈ 1e-11` (for these residuals
 /// `|f''| ≤ |f'|` and `|f'''| ≤ |f'|`).
-const FINAL_HALLEY_STEP: f64 = 3e-4;
+pub const FINAL_HALLEY_STEP: f64 = 3e-4;
 
 /// Newton step in ξ below which the iteration takes Halley's step instead (near the
 /// root, where its cubic convergence holds).
-const HALLEY_NEAR: f64 = 0.1;
+pub const HALLEY_NEAR: f64 = 0.1;
 
 /// A starting point for the radial return's Newton iteration: `ξ = ln(ε̇p/ε̇0)` of an
 /// earlier step and `e^ξ`. Any value converges; [`WarmStart::NONE`] starts at the

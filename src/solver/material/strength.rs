@@ -923,6 +923,14 @@ mod tests {
         // Four materials in the four lanes (Johnson–Cook, Cowper–Symonds p = 2 and
         // p = 3, elastic–perfectly plastic), warm and cold starts, one lane inactive:
         // each lane must be the one-zone return bit for bit.
+        let cowper_symonds = |p: f64| StrengthModel::CowperSymonds {
+            a_pa: 250e6,
+            b_pa: 100e6,
+            n: 0.24,
+            d: 5e5,
+            p,
+            ref_rate_per_s: 1.0,
+        };
         let models = [
             StrengthModel::JohnsonCook {
                 a_pa: 357e6,
@@ -931,22 +939,8 @@ mod tests {
                 c: 0.077,
                 ref_rate_per_s: 1.0,
             },
-            StrengthModel::CowperSymonds {
-                a_pa: 250e6,
-                b_pa: 100e6,
-                n: 0.24,
-                d: 5e5,
-                p: 2.0,
-                ref_rate_per_s: 1.0,
-            },
-            StrengthModel::CowperSymonds {
-                a_pa: 250e6,
-                b_pa: 100e6,
-                n: 0.24,
-                d: 5e5,
-                p: 3.0,
-                ref_rate_per_s: 1.0,
-            },
+            cowper_symonds(2.0),
+            cowper_symonds(3.0),
             StrengthModel::ElasticPerfectlyPlastic { yield_pa: 300e6 },
         ];
         let rc = models.map(|m| m.return_constants());

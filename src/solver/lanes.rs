@@ -31,6 +31,46 @@ pub fn corners4<T>(mut f: impl FnMut(usize) -> T) -> [T; 4] {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct V(pub [f64; LANES]);
 
+/// The arithmetic `f64` and [`V`] share, for a formula written once for one zone and
+/// for the kernel's lanes (each lane is exactly the scalar IEEE arithmetic, so both give
+/// the same bits).
+pub trait Lane:
+    Copy + Add<Output = Self> + Sub<Output = Self> + Mul<Output = Self> + Div<Output = Self>
+{
+    /// `x` (in every lane).
+    fn splat(x: f64) -> Self;
+    /// The larger (per lane; `o` where either is NaN).
+    fn max(self, o: Self) -> Self;
+}
+
+impl Lane for f64 {
+    #[inline(always)]
+    fn splat(x: f64) -> f64 {
+        x
+    }
+
+    #[inline(always)]
+    fn max(self, o: f64) -> f64 {
+        if self > o {
+            self
+        } else {
+            o
+        }
+    }
+}
+
+impl Lane for V {
+    #[inline(always)]
+    fn splat(x: f64) -> V {
+        V::splat(x)
+    }
+
+    #[inline(always)]
+    fn max(self, o: V) -> V {
+        V::max(self, o)
+    }
+}
+
 /// One flag per lane.
 pub type Mask = [bool; LANES];
 

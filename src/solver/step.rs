@@ -32,6 +32,7 @@
 //!   `l_min = A / longest diagonal`, `c² = c_bulk² + 4G/3ρ` (Wilkins 1964).
 
 use super::lanes::{corners4, each, Mask, LANES, V};
+use super::material::eos::{linear_in_e_lanes, EosConsts};
 use super::material::strength::{return_map_lanes, HardeningLaw, ReturnConstants, ReturnTrial};
 use super::material::{EosKernel, MieGruneisen, StrengthModel};
 use super::mesh::{Layout, Node, Zone, Zone4};
@@ -417,28 +418,18 @@ pub fn update_zones(
         * (0.5 * (sxx + sxx0) * dxx + 0.5 * (syy + syy0) * dyy + (sxy + sxy0) * dxy);
     let de_hg = zb.hg_power * dt * inv_mass;
 
-    // Energy and pressure, exact for p = A(ρ) + B(ρ) e (Mie-Grüneisen, see
-    // `EosKernel::linear_in_e_with_slopes`, here branch-free: η⁺ = max(η, 0)).
+    // Energy and pressure, exact for p = A(ρ) + B(ρ) e (Mie-Grüneisen,
+    // `linear_in_e_lanes`).
     let dv = (an - zb.area) * inv_mass;
-    let (r0, k0, s) = (
-        mv(|m| m.eos_kernel.r0),
-        mv(|m| m.eos_kernel.k0),
-        mv(|m| m.eos_kernel.s),
-    );
-    let (b, half_inv_r0) = (mv(|m| m.eos_kernel.b), mv(|m| m.eos_kernel.half_inv_r0));
-    let eta = 1.0 - r0 * v_new;
-    let eta_c = eta.max(zero);
-    let id = 1.0 / (1.0 - s * eta_c);
-    let id2 = id * id;
-    let p_h = k0 * eta * id2;
-    let dp_h = k0 * (1.0 + s * eta_c) * id2 * id;
-    let eh = p_h * eta * half_inv_r0;
-    let deh = (dp_h * eta + p_h) * half_inv_r0;
-    let gr = mv(|m| m.eos_kernel.gr0) + b * (rho_new - r0);
-    let deta = r0 * v_new * v_new;
-    let pa = p_h - gr * eh;
-    let dpa = (dp_h - gr * deh) * deta - b * eh;
-    let (pb, dpb) = (gr, b);
+    let ec = EosConsts {
+        r0: mv(|m| m.eos_kernel.r0),
+        k0: mv(|m| m.eos_kernel.k0),
+        s: mv(|m| m.eos_kernel.s),
+        gr0: mv(|m| m.eos_kernel.gr0),
+        b: mv(|m| m.eos_kernel.b),
+        half_inv_r0: mv(|m| m.eos_kernel.half_inv_r0),
+    };
+    let (eta, pa, pb, dpa, dpb) = linear_in_e_lanes(&ec, rho_new, v_new);
     let e0 = zb.e + de_dev + de_hg;
     let p_old = zb.p;
     let e_free = (e0 - (0.5 * (p_old + pa) + q) * dv) / (1.0 + 0.5 * pb * dv);

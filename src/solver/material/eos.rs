@@ -16,6 +16,8 @@
 //! [`MieGruneisen::linear_in_e`]. `e` is specific internal energy (J/kg), zero at the
 //! reference state (ρ0, p = 0).
 
+use crate::solver::lanes::Lane;
+
 /// Parameters of a Mie-Grüneisen EOS with a linear `Us–up` Hugoniot.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct MieGruneisen {
@@ -70,22 +72,56 @@ impl EosKernel {
         if eta.is_nan() || eta >= self.eta_max {
             return None;
         }
-        let k0 = self.k0;
-        let (ph, dph) = if eta > 0.0 {
-            let id = 1.0 / (1.0 - self.s * eta);
-            let id2 = id * id;
-            (k0 * eta * id2, k0 * (1.0 + self.s * eta) * id2 * id)
-        } else {
-            (k0 * eta, k0)
-        };
-        let eh = ph * eta * self.half_inv_r0;
-        let deh = (dph * eta + ph) * self.half_inv_r0;
-        let gr = self.gr0 + self.b * (rho - r0);
-        let deta = r0 * v * v;
-        let a = ph - gr * eh;
-        let da = (dph - gr * deh) * deta - self.b * eh;
-        Some((a, gr, da, self.b))
+        let (_, a, gr, da, b) = linear_in_e_lanes(&self.consts(), rho, v);
+        Some((a, gr, da, b))
     }
+
+    /// The constants of [`linear_in_e_lanes`].
+    #[inline(always)]
+    pub fn consts(&self) -> EosConsts<f64> {
+        EosConsts {
+            r0: self.r0,
+            k0: self.k0,
+            s: self.s,
+            gr0: self.gr0,
+            b: self.b,
+            half_inv_r0: self.half_inv_r0,
+        }
+    }
+}
+
+/// [`EosKernel`]'s constants for [`linear_in_e_lanes`], per lane or for one zone.
+#[derive(Debug, Clone, Copy)]
+#[allow(missing_docs)] // the fields of [`EosKernel`]
+pub struct EosConsts<T> {
+    pub r0: T,
+    pub k0: T,
+    pub s: T,
+    pub gr0: T,
+    pub b: T,
+    pub half_inv_r0: T,
+}
+
+/// `(η, A, B, dA/dρ, dB/dρ)` of `p = A(ρ) + B(ρ)·e` at density `rho` (`v = 1/rho`),
+/// without a range check, branch-free: `η⁺ = max(η, 0)` turns the compression branch
+/// into the tension branch `p_H = ρ0 C0² η` exactly (`1/(1 − S·0) = 1`), so one zone
+/// ([`EosKernel::linear_in_e_with_slopes`]) and the kernel's lanes get the same bits.
+#[inline(always)]
+pub fn linear_in_e_lanes<T: Lane>(c: &EosConsts<T>, rho: T, v: T) -> (T, T, T, T, T) {
+    let one = T::splat(1.0);
+    let eta = one - c.r0 * v;
+    let eta_c = eta.max(T::splat(0.0));
+    let id = one / (one - c.s * eta_c);
+    let id2 = id * id;
+    let ph = c.k0 * eta * id2;
+    let dph = c.k0 * (one + c.s * eta_c) * id2 * id;
+    let eh = ph * eta * c.half_inv_r0;
+    let deh = (dph * eta + ph) * c.half_inv_r0;
+    let gr = c.gr0 + c.b * (rho - c.r0);
+    let deta = c.r0 * v * v;
+    let a = ph - gr * eh;
+    let da = (dph - gr * deh) * deta - c.b * eh;
+    (eta, a, gr, da, c.b)
 }
 
 impl MieGruneisen {

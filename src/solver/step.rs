@@ -388,15 +388,7 @@ pub fn update_zones(
         rate_ratio: zb.rate_ratio_p,
     };
     let not_converged = if yielding.iter().any(|&y| y) {
-        let y = Yielding {
-            mk: &mk,
-            same,
-            lanes: yielding,
-            g,
-            dt,
-            j2,
-        };
-        radial_return_lanes(&y, &mut flow)
+        radial_return_lanes(&mk, same, yielding, g, dt, j2, &mut flow)
     } else {
         [false; LANES]
     };
@@ -545,23 +537,6 @@ pub fn update_zones(
     Ok(rate)
 }
 
-/// The lanes of a zone kernel call that yield, with what their radial return needs.
-#[derive(Clone, Copy)]
-struct Yielding<'a> {
-    /// Material of each lane.
-    mk: &'a [&'a ZoneMaterial; LANES],
-    /// All lanes share `mk[0]`.
-    same: bool,
-    /// The yielding lanes.
-    lanes: Mask,
-    /// Shear modulus per lane (Pa).
-    g: V,
-    /// Time step (s).
-    dt: f64,
-    /// Trial `(3/2) s:s` per lane (Pa²).
-    j2: V,
-}
-
 /// The plastic state of a zone kernel call's lanes, which the radial return updates.
 struct Flow {
     sxx: V,
@@ -579,15 +554,15 @@ struct Flow {
 /// start. Returns the lanes whose iteration did not converge. Called out of line
 /// ([`radial_return_lanes`]): inlined, it costs the elastic zones' path registers.
 #[inline(always)]
-fn radial_return(y: &Yielding, f: &mut Flow) -> Mask {
-    let Yielding {
-        mk,
-        same,
-        lanes: yielding,
-        g,
-        dt,
-        j2,
-    } = *y;
+fn radial_return(
+    mk: &[&ZoneMaterial; LANES],
+    same: bool,
+    yielding: Mask,
+    g: V,
+    dt: f64,
+    j2: V,
+    f: &mut Flow,
+) -> Mask {
     let zero = V::splat(0.0);
     let seq = j2.sqrt();
     let h = V::from_fn(|k| mk[k].hardening.stress(f.eps_p.0[k], f.eps_pow.0[k]));
@@ -632,21 +607,37 @@ fn radial_return(y: &Yielding, f: &mut Flow) -> Mask {
 
 /// [`radial_return`], out of line: compiled with AVX2 where the processor has it.
 #[inline(never)]
-fn radial_return_lanes(y: &Yielding, f: &mut Flow) -> Mask {
+fn radial_return_lanes(
+    mk: &[&ZoneMaterial; LANES],
+    same: bool,
+    yielding: Mask,
+    g: V,
+    dt: f64,
+    j2: V,
+    f: &mut Flow,
+) -> Mask {
     #[cfg(target_arch = "x86_64")]
     if std::arch::is_x86_feature_detected!("avx2") {
         // SAFETY: `radial_return_avx2` only requires AVX2, which this processor has
         // (checked just above).
-        return unsafe { radial_return_avx2(y, f) };
+        return unsafe { radial_return_avx2(mk, same, yielding, g, dt, j2, f) };
     }
-    radial_return(y, f)
+    radial_return(mk, same, yielding, g, dt, j2, f)
 }
 
 /// [`radial_return`] compiled with AVX2 enabled.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
-fn radial_return_avx2(y: &Yielding, f: &mut Flow) -> Mask {
-    radial_return(y, f)
+fn radial_return_avx2(
+    mk: &[&ZoneMaterial; LANES],
+    same: bool,
+    yielding: Mask,
+    g: V,
+    dt: f64,
+    j2: V,
+    f: &mut Flow,
+) -> Mask {
+    radial_return(mk, same, yielding, g, dt, j2, f)
 }
 
 /// Update one row of zones between node rows `top` and `bot` (positions at `n+1`,

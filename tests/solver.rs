@@ -1,9 +1,10 @@
 //! Verification of the shock solver against independent answers: impedance matching with
 //! the linear Us–up Hugoniots, the elastic precursor (HEL) of an elastic–perfectly plastic
-//! solid, conservation, parallel determinism and robustness. Coarse meshes keep it fast.
+//! solid, conservation, parallel determinism and robustness, and the study's composite
+//! against its Table 4. Coarse meshes keep it fast.
 
 use shockdic::solver::scene::Scene;
-use shockdic::solver::{simulate, RunOptions, SimulationResult};
+use shockdic::solver::{profile_metrics, simulate, RunOptions, SimulationResult};
 use shockdic::Error;
 
 /// Plateau and shock-velocity tolerance of the issue's acceptance points (2 %).
@@ -524,4 +525,115 @@ fn synthetic_scenes_hold_table_4() {
         );
         assert_eq!(s.target.material, "PMMA");
     }
+}
+
+/// A scene of the study's experiments from `synthetic/`, without snapshots.
+fn study_scene(name: &str) -> Scene {
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("synthetic");
+    let mut s = Scene::load(&dir.join(format!("{name}.toml"))).expect("scene loads");
+    s.solver.snapshot_times_s.clear();
+    s
+}
+
+/// The study scenes' matrix hydrostat tracks Table 3's PMMA Hugoniot within this (1.5 %;
+/// the values were chosen to give 1 %, the rest is the 20 µm shock front's arrival
+/// uncertainty, a fraction of a zone over 7–9 mm).
+const TOL_PMMA_HUGONIOT: f64 = 0.015;
+
+#[test]
+fn pmma_matrix_reproduces_table_3_hugoniot() {
+    // Plain PMMA targets (no beads: the 1-D column) with the study scenes' flyers and matrix
+    // hydrostat (C0 = 2100 m/s, S = 1.8) under Table 2's strength must shock along Table 3's
+    // measured Hugoniot Us = 2600 + 1.5 up (Us by the 10 % arrival, as the study reads it).
+    let (c0, slope, _) = hug("PMMA");
+    for name in ["mg-gpc-1", "al-gpc", "cu-gpc"] {
+        let mut s = study_scene(name);
+        s.target.inclusions = None;
+        let pmma = &s.materials["PMMA"];
+        assert_eq!((pmma.c0_mps, pmma.s), (Some(2100.0), Some(1.8)));
+        let m = profile_metrics(&s, &run(&s)).expect("metrics");
+        let want = c0 + slope * m.up_mps;
+        let err = (m.shock_velocity_mps - want) / want;
+        eprintln!(
+            "{name}: up {:.1} m/s, Us {:.1} m/s, Table 3 {want:.1} m/s ({:+.2} %)",
+            m.up_mps,
+            m.shock_velocity_mps,
+            100.0 * err
+        );
+        assert!(err.abs() < TOL_PMMA_HUGONIOT, "{name}: {err}");
+        // Table 3's values as the hydrostat count the shear stiffness twice: the wave runs
+        // near the elastic speed, 8–13 % faster than the measured Hugoniot.
+        s.materials.remove("PMMA");
+        let m = profile_metrics(&s, &run(&s)).expect("metrics");
+        let over = m.shock_velocity_mps / (c0 + slope * m.up_mps) - 1.0;
+        eprintln!(
+            "{name}: with Table 3 as the hydrostat {:+.2} %",
+            100.0 * over
+        );
+        assert!(over > 0.05, "{name}: {over}");
+    }
+}
+
+#[test]
+fn study_composites_match_table_4() {
+    // The mesoscale scenes at 40 µm (the scenes' 20 µm gives Us within 1 % of this; see the
+    // README) against Table 4: Us (10 % arrival) within 5 %, plateau within 10 % — the
+    // issue's tolerances. (name, ufs m/s, Us m/s, and the range of the 100 free-surface
+    // points' velocity after the rise the study reports, m/s.) Mg-GPC-2 is left out: at
+    // 40 µm its profile still drifts by 3 % before the flyer's release arrives, and
+    // `metrics` rightly refuses a plateau (at 20 µm: Us +3.1 %, see the README).
+    let table4 = [
+        ("mg-gpc-1", 450.0, 3220.0, (300.0, 550.0)),
+        ("al-gpc", 746.0, 3470.0, (580.0, 854.0)),
+        ("cu-gpc", 1150.0, 3750.0, (750.0, 1455.0)),
+    ];
+    let mut rises = Vec::new();
+    for (name, ufs, us, (lo, hi)) in table4 {
+        let mut s = study_scene(name);
+        s.solver.cell_m = 40e-6;
+        let r = run(&s);
+        let m = profile_metrics(&s, &r).expect("metrics");
+        let e_us = m.shock_velocity_mps / us - 1.0;
+        let e_ufs = m.hugoniot_ufs_mps / ufs - 1.0;
+        // Point-to-point spread: 100 evenly spaced surface nodes over the plateau window.
+        let n = r.surface_nodes;
+        let nf = r.free_surface.len() / (n * r.times_s.len());
+        let (mut vmin, mut vmax) = (f64::INFINITY, f64::NEG_INFINITY);
+        for (k, &t) in r.times_s.iter().enumerate() {
+            if t < m.plateau.start_s || t > m.plateau.end_s {
+                continue;
+            }
+            for p in 0..100 {
+                let j = (p * (n - 1) + 49) / 99;
+                let v = r.free_surface[(k * n + j) * nf];
+                vmin = vmin.min(v);
+                vmax = vmax.max(v);
+            }
+        }
+        let spread = (vmax - vmin) / m.hugoniot_ufs_mps;
+        let study_spread = (hi - lo) / ufs;
+        eprintln!(
+            "{name}: ufs {:.1} m/s ({:+.1} %), Us {:.0} m/s ({:+.1} %), rise {:.0} ns, \
+             points {vmin:.0}–{vmax:.0} m/s: spread {spread:.2} of the plateau (study {study_spread:.2})",
+            m.hugoniot_ufs_mps,
+            100.0 * e_ufs,
+            m.shock_velocity_mps,
+            100.0 * e_us,
+            m.rise_time_s * 1e9
+        );
+        assert!(e_us.abs() < 0.05, "{name}: Us {e_us}");
+        assert!(e_ufs.abs() < 0.10, "{name}: ufs {e_ufs}");
+        // Of the study's size: within a factor 2.5 either way (the study reads its ranges
+        // off plotted curves; a homogeneous target gives a spread below 1 %).
+        assert!(
+            spread > study_spread / 2.5 && spread < study_spread * 2.5,
+            "{name}: spread {spread}"
+        );
+        rises.push(m.rise_time_s);
+    }
+    // A finite rise, far longer than the homogeneous column's (~20 ns at 20 µm, the
+    // artificial viscosity's width), and longest at the lowest stress. (Cu-GPC's rise is not
+    // below Al-GPC's: the README says so.)
+    assert!(rises.iter().all(|&r| r > 100e-9), "{rises:?}");
+    assert!(rises[0] > rises[1] && rises[0] > rises[2], "{rises:?}");
 }

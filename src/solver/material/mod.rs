@@ -22,6 +22,13 @@
 //!   6.1 GPa and a bulk modulus K ≈ 44 GPa, i.e. C0 = sqrt(K/ρ0) = 4212 m/s; the slope
 //!   S = 1.0 and Γ0 = 1.0 are this crate's choice (glass is nearly linear in this range);
 //!   `tests/solver.rs` checks that the solver reproduces `Us = 4212 + 1.0·up` for SLG.
+//! - PMMA's C0 and S in Table 3 are its measured Hugoniot (Rauls 2020), i.e. the total
+//!   normal stress, strength included. Taken as the hydrostat under Table 2's strength they
+//!   count the shear stiffness twice (the wave in plain PMMA runs 8–13 % faster than
+//!   `Us = 2600 + 1.5 up` at 0.9–2.5 GPa), so the study scenes in `synthetic/` override the
+//!   matrix's hydrostat with C0 = 2100 m/s, S = 1.8, with which the strength model gives
+//!   Table 3's Hugoniot within 1 % for up = 0.24–0.61 km/s (`tests/solver.rs`). The built-in
+//!   `PMMA` keeps Table 3's values: they are exact in hydrodynamic mode.
 //! - Spall (tensile cutoff) pressures are order-of-magnitude values (Kanel, Razorenov &
 //!   Fortov, *Shock-Wave Phenomena and the Properties of Condensed Matter*, 2004); they only
 //!   bound tension in release waves.

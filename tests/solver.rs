@@ -579,16 +579,15 @@ fn study_composites_match_table_4() {
     // The mesoscale scenes at 40 µm (the scenes' 20 µm gives Us within 1 % of this; see the
     // README) against Table 4: Us (10 % arrival) within 5 %, plateau within 10 % — the
     // issue's tolerances. (name, ufs m/s, Us m/s, and the range of the 100 free-surface
-    // points' velocity after the rise the study reports, m/s.) Mg-GPC-2 is left out: at
-    // 40 µm its profile still drifts by 3 % before the flyer's release arrives, and
-    // `metrics` rightly refuses a plateau (at 20 µm: Us +3.1 %, see the README).
+    // points' velocity after the rise the study reports where it does, m/s.)
     let table4 = [
-        ("mg-gpc-1", 450.0, 3220.0, (300.0, 550.0)),
-        ("al-gpc", 746.0, 3470.0, (580.0, 854.0)),
-        ("cu-gpc", 1150.0, 3750.0, (750.0, 1455.0)),
+        ("mg-gpc-1", 450.0, 3220.0, Some((300.0, 550.0))),
+        ("mg-gpc-2", 500.0, 3280.0, None),
+        ("al-gpc", 746.0, 3470.0, Some((580.0, 854.0))),
+        ("cu-gpc", 1150.0, 3750.0, Some((750.0, 1455.0))),
     ];
     let mut rises = Vec::new();
-    for (name, ufs, us, (lo, hi)) in table4 {
+    for (name, ufs, us, study_range) in table4 {
         let mut s = study_scene(name);
         s.solver.cell_m = 40e-6;
         let r = run(&s);
@@ -611,10 +610,9 @@ fn study_composites_match_table_4() {
             }
         }
         let spread = (vmax - vmin) / m.hugoniot_ufs_mps;
-        let study_spread = (hi - lo) / ufs;
         eprintln!(
             "{name}: ufs {:.1} m/s ({:+.1} %), Us {:.0} m/s ({:+.1} %), rise {:.0} ns, \
-             points {vmin:.0}–{vmax:.0} m/s: spread {spread:.2} of the plateau (study {study_spread:.2})",
+             points {vmin:.0}–{vmax:.0} m/s: spread {spread:.2} of the plateau",
             m.hugoniot_ufs_mps,
             100.0 * e_ufs,
             m.shock_velocity_mps,
@@ -625,15 +623,19 @@ fn study_composites_match_table_4() {
         assert!(e_ufs.abs() < 0.10, "{name}: ufs {e_ufs}");
         // Of the study's size: within a factor 2.5 either way (the study reads its ranges
         // off plotted curves; a homogeneous target gives a spread below 1 %).
-        assert!(
-            spread > study_spread / 2.5 && spread < study_spread * 2.5,
-            "{name}: spread {spread}"
-        );
+        if let Some((lo, hi)) = study_range {
+            let study_spread = (hi - lo) / ufs;
+            eprintln!("{name}: the study's spread {study_spread:.2}");
+            assert!(
+                spread > study_spread / 2.5 && spread < study_spread * 2.5,
+                "{name}: spread {spread}"
+            );
+        }
         rises.push(m.rise_time_s);
     }
     // A finite rise, far longer than the homogeneous column's (~20 ns at 20 µm, the
-    // artificial viscosity's width), and longest at the lowest stress. (Cu-GPC's rise is not
-    // below Al-GPC's: the README says so.)
+    // artificial viscosity's width), and longer at 1.1–1.2 GPa than at 1.9–3.1 GPa.
+    // (Cu-GPC's rise is not below Al-GPC's with these seeds: the README says so.)
     assert!(rises.iter().all(|&r| r > 100e-9), "{rises:?}");
-    assert!(rises[0] > rises[1] && rises[0] > rises[2], "{rises:?}");
+    assert!(rises[0].min(rises[1]) > rises[2].max(rises[3]), "{rises:?}");
 }

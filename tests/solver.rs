@@ -596,7 +596,7 @@ fn study_composites_match_table_4() {
         let e_ufs = m.hugoniot_ufs_mps / ufs - 1.0;
         // Point-to-point spread: 100 evenly spaced surface nodes over the plateau window.
         let n = r.surface_nodes;
-        let nf = r.free_surface.len() / (n * r.times_s.len());
+        let nf = shockdic::solver::FREE_SURFACE_FIELDS.len();
         let (mut vmin, mut vmax) = (f64::INFINITY, f64::NEG_INFINITY);
         for (k, &t) in r.times_s.iter().enumerate() {
             if t < m.plateau.start_s || t > m.plateau.end_s {

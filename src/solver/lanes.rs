@@ -207,6 +207,12 @@ impl V {
     pub fn finite(self) -> Mask {
         self.test(self, |a, _| a.is_finite())
     }
+
+    /// 1 where `self <= o`, else 0 (0 where either is NaN): a flag that sums.
+    #[inline(always)]
+    pub fn le_count(self, o: V) -> V {
+        self.zip(o, |a, b| if a <= b { 1.0 } else { 0.0 })
+    }
 }
 
 macro_rules! binop {

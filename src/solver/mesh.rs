@@ -14,9 +14,10 @@
 
 use super::lanes::{LANES, V};
 
-/// A mesh node (aligned to a cache line: it is exactly one).
+/// A mesh node (aligned to a cache line: it is exactly one). The field order is fixed
+/// (`repr(C)`): the zone kernel loads `x, y, vx, vy` as one 32-byte vector.
 #[derive(Debug, Clone, Copy, Default)]
-#[repr(align(64))]
+#[repr(C, align(64))]
 pub struct Node {
     /// Position x (m).
     pub x: f64,

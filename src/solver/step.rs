@@ -150,22 +150,110 @@ impl Quad {
 
 /// A quadrilateral is accepted while it is simple: at most one re-entrant corner (a
 /// non-convex but untangled zone still has a positive single-point area); two or more
-/// negative corner cross products mean a bow-tie (tangled) zone. Lane-wise.
+/// non-positive corner cross products mean a bow-tie (tangled) zone. Returns the
+/// number of such corners per lane (tangled: 2 or more).
 #[inline(always)]
-fn tangled(x: &[V; 4], y: &[V; 4]) -> Mask {
+fn reentrant_corners(x: &[V; 4], y: &[V; 4]) -> V {
     // Edges e_a = p_{a+1} − p_a; the corner-a cross product is e_a × (p_{a−1} − p_a)
     // = e_{a−1} × e_a.
     let ex = corners4(|a| x[(a + 1) % 4] - x[a]);
     let ey = corners4(|a| y[(a + 1) % 4] - y[a]);
-    let mut bad = [0u8; LANES];
-    for a in 0..4 {
+    let zero = V::splat(0.0);
+    let cross = corners4(|a| {
         let p = (a + 3) % 4;
-        let cross = ex[p] * ey[a] - ey[p] * ex[a];
-        for (b, le) in bad.iter_mut().zip(cross.le(V::splat(0.0))) {
-            *b += u8::from(le);
-        }
+        (ex[p] * ey[a] - ey[p] * ex[a]).le_count(zero)
+    });
+    (cross[0] + cross[1]) + (cross[2] + cross[3])
+}
+
+/// The values a zone update is checked on before it is stored (see [`update_zones`]).
+#[derive(Debug, Clone, Copy)]
+pub struct Health {
+    /// Mid-step area.
+    am: V,
+    /// New area.
+    an: V,
+    /// Compression η and its limit.
+    eta: V,
+    eta_max: V,
+    /// Re-entrant corners ([`reentrant_corners`]).
+    reentrant: V,
+    /// The new state.
+    e: V,
+    p: V,
+    sxx: V,
+    syy: V,
+    sxy: V,
+}
+
+impl Health {
+    /// Per lane: positive areas, η within the EOS range, not tangled, finite state.
+    #[inline(always)]
+    fn lanes_fine(&self) -> Mask {
+        let zero = V::splat(0.0);
+        let (am_ok, an_ok, eos_ok) = (
+            self.am.gt(zero),
+            self.an.gt(zero),
+            self.eta.lt(self.eta_max),
+        );
+        let untangled = self.reentrant.lt(V::splat(1.5));
+        let finite = [
+            self.e.finite(),
+            self.p.finite(),
+            self.sxx.finite(),
+            self.syy.finite(),
+            self.sxy.finite(),
+        ];
+        each(|k| am_ok[k] && an_ok[k] && eos_ok[k] && untangled[k] && finite.iter().all(|f| f[k]))
     }
-    each(|k| bad[k] > 1)
+
+    /// Whether every lane is fine ([`Health::lanes_fine`]).
+    #[inline(always)]
+    fn fine(&self) -> bool {
+        self.lanes_fine().iter().all(|&b| b)
+    }
+
+    /// [`Health::fine`] by packed compares and one mask test (`x·0 = 0` exactly when `x`
+    /// is finite).
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn fine_avx2(&self) -> bool {
+        use std::arch::x86_64::{
+            __m256d, _mm256_add_pd, _mm256_and_pd, _mm256_cmp_pd, _mm256_loadu_pd,
+            _mm256_movemask_pd, _mm256_mul_pd, _mm256_set1_pd, _mm256_setzero_pd, _CMP_EQ_OQ,
+            _CMP_GT_OQ, _CMP_LT_OQ,
+        };
+        #[target_feature(enable = "avx2")]
+        #[inline]
+        fn ld(v: &V) -> __m256d {
+            // SAFETY: `v.0` holds four f64.
+            unsafe { _mm256_loadu_pd(v.0.as_ptr()) }
+        }
+        let z = _mm256_setzero_pd();
+        let zero_of = |v: &V| _mm256_mul_pd(ld(v), z);
+        let sum = _mm256_add_pd(
+            _mm256_add_pd(zero_of(&self.e), zero_of(&self.p)),
+            _mm256_add_pd(
+                _mm256_add_pd(zero_of(&self.sxx), zero_of(&self.syy)),
+                zero_of(&self.sxy),
+            ),
+        );
+        let ok = _mm256_and_pd(
+            _mm256_and_pd(
+                _mm256_cmp_pd::<_CMP_GT_OQ>(ld(&self.am), z),
+                _mm256_cmp_pd::<_CMP_GT_OQ>(ld(&self.an), z),
+            ),
+            _mm256_and_pd(
+                _mm256_and_pd(
+                    _mm256_cmp_pd::<_CMP_LT_OQ>(ld(&self.eta), ld(&self.eta_max)),
+                    _mm256_cmp_pd::<_CMP_LT_OQ>(ld(&self.reentrant), _mm256_set1_pd(1.5)),
+                ),
+                _mm256_cmp_pd::<_CMP_EQ_OQ>(sum, z),
+            ),
+        );
+        _mm256_movemask_pd(ok) == 0b1111
+    }
 }
 
 /// Longitudinal sound speed `c` (with `c² = c_b² + 4G/3ρ`, `v = 1/ρ`) and the zone's
@@ -209,6 +297,59 @@ pub fn init_zone(z: &mut Zone, m: &ZoneMaterial, ph: &Physics, cell_m: f64) -> f
     rate
 }
 
+/// How the zone kernel gathers a block's corners and checks its results: with the
+/// portable lane arithmetic ([`Portable`]) or with AVX2 instructions (`Avx2`). Both
+/// move and compare the same values, so results are the same bits.
+pub trait Kernel: Copy {
+    /// The corners of zones `i0 .. i0 + n` ([`Corners::of_row`]).
+    fn corners(self, top: &[Node], bot: &[Node], i0: usize, n: usize) -> Corners;
+    /// Whether every lane passes the checks ([`Health::fine`]).
+    fn fine(self, h: &Health) -> bool;
+}
+
+/// The portable [`Kernel`].
+#[derive(Debug, Clone, Copy)]
+pub struct Portable;
+
+impl Kernel for Portable {
+    #[inline(always)]
+    fn corners(self, top: &[Node], bot: &[Node], i0: usize, n: usize) -> Corners {
+        Corners::of_row(top, bot, i0, n)
+    }
+
+    #[inline(always)]
+    fn fine(self, h: &Health) -> bool {
+        h.fine()
+    }
+}
+
+/// The AVX2 [`Kernel`]; only made where the processor has AVX2 ([`update_row`]).
+#[cfg(target_arch = "x86_64")]
+#[derive(Debug, Clone, Copy)]
+struct Avx2(());
+
+#[cfg(target_arch = "x86_64")]
+impl Kernel for Avx2 {
+    #[inline(always)]
+    fn corners(self, top: &[Node], bot: &[Node], i0: usize, n: usize) -> Corners {
+        fn full(r: &[Node], i0: usize) -> Option<&[Node; LANES + 1]> {
+            r.get(i0..i0 + LANES + 1)
+                .and_then(|s| <&[Node; LANES + 1]>::try_from(s).ok())
+        }
+        match (full(top, i0), full(bot, i0)) {
+            // SAFETY: an `Avx2` exists only where the processor has AVX2.
+            (Some(t), Some(b)) if n == LANES => unsafe { Corners::of_full_avx2(t, b) },
+            _ => Corners::of_row(top, bot, i0, n),
+        }
+    }
+
+    #[inline(always)]
+    fn fine(self, h: &Health) -> bool {
+        // SAFETY: an `Avx2` exists only where the processor has AVX2.
+        unsafe { h.fine_avx2() }
+    }
+}
+
 /// Corner data of up to [`LANES`] zones: positions at `n+1` and velocities at `n+½` of
 /// corners 0–3 (counter-clockwise, see [`super::mesh`]).
 #[derive(Debug, Clone, Copy)]
@@ -242,6 +383,76 @@ impl Corners {
             y: corners4(|a| V::from_fn(|k| node(k, a).y)),
             vx: corners4(|a| V::from_fn(|k| node(k, a).vx)),
             vy: corners4(|a| V::from_fn(|k| node(k, a).vy)),
+        }
+    }
+
+    /// [`Corners::of_row`] for a full block, from the `LANES + 1` nodes above and below
+    /// it, by 4×4 transposes of the nodes' leading `(x, y, vx, vy)`: ten aligned vector
+    /// loads and 32 shuffles where the lane-wise gather takes 64 scalar loads. The same
+    /// values, moved, not computed.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn of_full_avx2(top: &[Node; LANES + 1], bot: &[Node; LANES + 1]) -> Corners {
+        use std::arch::x86_64::{
+            __m256d, _mm256_load_pd, _mm256_permute2f128_pd, _mm256_storeu_pd, _mm256_unpackhi_pd,
+            _mm256_unpacklo_pd,
+        };
+        const _: () = assert!(std::mem::align_of::<Node>() >= 32 && LANES == 4);
+        #[target_feature(enable = "avx2")]
+        #[inline]
+        fn load(n: &Node) -> __m256d {
+            // SAFETY: `Node` is `repr(C)`, 64-byte aligned and begins with the four f64
+            // fields x, y, vx, vy; the pointer comes from the whole node.
+            unsafe { _mm256_load_pd((n as *const Node).cast::<f64>()) }
+        }
+        #[target_feature(enable = "avx2")]
+        #[inline]
+        fn lane(m: __m256d) -> V {
+            let mut v = V::splat(0.0);
+            // SAFETY: `v.0` holds four f64.
+            unsafe { _mm256_storeu_pd(v.0.as_mut_ptr(), m) };
+            v
+        }
+        // (x, y, vx, vy) of nodes a, b, c, d, each as one vector over the four nodes.
+        #[target_feature(enable = "avx2")]
+        #[inline]
+        fn transpose(a: __m256d, b: __m256d, c: __m256d, d: __m256d) -> [V; 4] {
+            let t0 = _mm256_unpacklo_pd(a, b); // x_a x_b vx_a vx_b
+            let t1 = _mm256_unpackhi_pd(a, b); // y_a y_b vy_a vy_b
+            let t2 = _mm256_unpacklo_pd(c, d);
+            let t3 = _mm256_unpackhi_pd(c, d);
+            [
+                lane(_mm256_permute2f128_pd::<0x20>(t0, t2)),
+                lane(_mm256_permute2f128_pd::<0x20>(t1, t3)),
+                lane(_mm256_permute2f128_pd::<0x31>(t0, t2)),
+                lane(_mm256_permute2f128_pd::<0x31>(t1, t3)),
+            ]
+        }
+        let t: [__m256d; LANES + 1] = [
+            load(&top[0]),
+            load(&top[1]),
+            load(&top[2]),
+            load(&top[3]),
+            load(&top[4]),
+        ];
+        let b: [__m256d; LANES + 1] = [
+            load(&bot[0]),
+            load(&bot[1]),
+            load(&bot[2]),
+            load(&bot[3]),
+            load(&bot[4]),
+        ];
+        // Corner 0 = top nodes i0.., 1 = top i0+1.., 2 = bottom i0+1.., 3 = bottom i0...
+        let c0 = transpose(t[0], t[1], t[2], t[3]);
+        let c1 = transpose(t[1], t[2], t[3], t[4]);
+        let c2 = transpose(b[1], b[2], b[3], b[4]);
+        let c3 = transpose(b[0], b[1], b[2], b[3]);
+        Corners {
+            x: [c0[0], c1[0], c2[0], c3[0]],
+            y: [c0[1], c1[1], c2[1], c3[1]],
+            vx: [c0[2], c1[2], c2[2], c3[2]],
+            vy: [c0[3], c1[3], c2[3], c3[3]],
         }
     }
 
@@ -279,6 +490,7 @@ pub fn update_zone(
         dt,
         std::slice::from_ref(m),
         ph,
+        Portable,
     );
     *z = Zone {
         mat: z.mat,
@@ -312,6 +524,7 @@ pub fn update_zones(
     dt: f64,
     mats: &[ZoneMaterial],
     ph: &Physics,
+    kern: impl Kernel,
 ) -> Result<V, (usize, ZoneFailure)> {
     debug_assert!((1..=LANES).contains(&n));
     let zero = V::splat(0.0);
@@ -353,7 +566,7 @@ pub fn update_zones(
     let d = dxx + dyy;
     let dneg = d.min(zero); // compression part of the divergence
     let an = qn.area();
-    let tangle = tangled(&c.x, &c.y);
+    let reentrant = reentrant_corners(&c.x, &c.y);
     let mass = zb.mass;
     let inv_mass = zb.inv_mass;
     let ia = 1.0 / an;
@@ -472,27 +685,31 @@ pub fn update_zones(
         hg_power = coef * (qx * qx + qy * qy);
     }
 
-    // Failures, in the order the scalar update would meet them, before any store.
-    let (am_ok, an_ok, eos_ok) = (
-        am.gt(zero),
-        an.gt(zero),
-        eta.lt(mv(|m| m.eos_kernel.eta_max)),
-    );
-    let finite = [
-        e.finite(),
-        p.finite(),
-        sxx.finite(),
-        syy.finite(),
-        sxy.finite(),
-    ];
-    let all = |m: Mask| m.iter().all(|&b| b);
-    let fine = all(am_ok)
-        && all(an_ok)
-        && all(eos_ok)
-        && !tangle.iter().any(|&b| b)
-        && !not_converged.iter().any(|&b| b)
-        && finite.iter().all(|&f| all(f));
+    // Failures, before any store: whether there is one (`fine`), then, only if there
+    // is, which lane fails and why, in the order the scalar update would meet them.
+    let health = Health {
+        am,
+        an,
+        eta,
+        eta_max: mv(|m| m.eos_kernel.eta_max),
+        reentrant,
+        e,
+        p,
+        sxx,
+        syy,
+        sxy,
+    };
+    let fine = !not_converged.iter().any(|&b| b) && kern.fine(&health);
     for k in 0..if fine { 0 } else { n } {
+        let (am_ok, an_ok, eos_ok) = (am.gt(zero), an.gt(zero), eta.lt(health.eta_max));
+        let tangle = reentrant.gt(V::splat(1.5));
+        let finite = [
+            e.finite(),
+            p.finite(),
+            sxx.finite(),
+            syy.finite(),
+            sxy.finite(),
+        ];
         let reason = if !am_ok[k] {
             Some(if am.0[k].is_finite() {
                 ZoneFailure::Inverted
@@ -676,7 +893,7 @@ fn update_row_avx2(
     mats: &[ZoneMaterial],
     ph: &Physics,
 ) -> Result<f64, (usize, ZoneFailure)> {
-    update_row_lanes(row, top, bot, dt, mats, ph)
+    update_row_with(row, top, bot, dt, mats, ph, Avx2(()))
 }
 
 #[inline(always)]
@@ -688,13 +905,27 @@ fn update_row_lanes(
     mats: &[ZoneMaterial],
     ph: &Physics,
 ) -> Result<f64, (usize, ZoneFailure)> {
+    update_row_with(row, top, bot, dt, mats, ph, Portable)
+}
+
+/// [`update_row`] with the kernel `kern`.
+#[inline(always)]
+fn update_row_with(
+    row: &mut [Zone4],
+    top: &[Node],
+    bot: &[Node],
+    dt: f64,
+    mats: &[ZoneMaterial],
+    ph: &Physics,
+    kern: impl Kernel,
+) -> Result<f64, (usize, ZoneFailure)> {
     let mut rmax = 0.0f64;
     let nx = top.len() - 1;
     for (j, block) in row.iter_mut().enumerate() {
         let i0 = j * LANES;
         let n = (nx - i0).min(LANES);
-        let c = Corners::of_row(top, bot, i0, n);
-        let rate = update_zones(block, n, &c, dt, mats, ph).map_err(|(k, f)| (i0 + k, f))?;
+        let c = kern.corners(top, bot, i0, n);
+        let rate = update_zones(block, n, &c, dt, mats, ph, kern).map_err(|(k, f)| (i0 + k, f))?;
         // Lanes past `n` repeat the last zone: not counted.
         rmax = rate.0[..n].iter().fold(rmax, |a, &b| a.max(b));
     }
@@ -759,18 +990,6 @@ pub fn advance_node(n: &mut Node, fx: f64, fy: f64, fix_x: bool, s: Steps) {
     n.y += n.vy * s.next;
 }
 
-/// Corner `a`'s x force of zone `i` in a row of blocks.
-#[inline(always)]
-fn fx_of(row: &[Zone4], i: usize, a: usize) -> f64 {
-    row[i / LANES].fx[a].0[i % LANES]
-}
-
-/// Corner `a`'s y force of zone `i` in a row of blocks.
-#[inline(always)]
-fn fy_of(row: &[Zone4], i: usize, a: usize) -> f64 {
-    row[i / LANES].fy[a].0[i % LANES]
-}
-
 /// Node update of one whole row that has no interface coupling (`zones` from zone row
 /// `zrow0` on).
 ///
@@ -778,6 +997,32 @@ fn fy_of(row: &[Zone4], i: usize, a: usize) -> f64 {
 /// path that sums the corner forces in the same order as [`gather`], so every node gets
 /// the same bits either way; the two edge columns go through [`gather`].
 pub fn node_row(l: &Layout, zones: &[Zone4], zrow0: usize, r: usize, row: &mut [Node], s: Steps) {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: `node_row_avx2` only requires AVX2, which this processor has (checked
+        // just above).
+        return unsafe { node_row_avx2(l, zones, zrow0, r, row, s) };
+    }
+    node_row_with::<false>(l, zones, zrow0, r, row, s);
+}
+
+/// [`node_row`] compiled with AVX2 enabled, its interior blocks by [`node_block_avx2`].
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn node_row_avx2(l: &Layout, zones: &[Zone4], zrow0: usize, r: usize, row: &mut [Node], s: Steps) {
+    node_row_with::<true>(l, zones, zrow0, r, row, s);
+}
+
+/// [`node_row`]; `AVX2`: the processor has AVX2.
+#[inline(always)]
+fn node_row_with<const AVX2: bool>(
+    l: &Layout,
+    zones: &[Zone4],
+    zrow0: usize,
+    r: usize,
+    row: &mut [Node],
+    s: Steps,
+) {
     let (nx, ncols) = (l.nx, l.ncols());
     let nb = nx.div_ceil(LANES);
     let zone_row =
@@ -795,35 +1040,166 @@ pub fn node_row(l: &Layout, zones: &[Zone4], zrow0: usize, r: usize, row: &mut [
     }
     // Node i of the interior is corner 0 of zone i and corner 1 of zone i − 1 below it,
     // corner 3 of zone i and corner 2 of zone i − 1 above it.
-    let interior = &mut row[1..nx];
+    let empty: &[Zone4] = &[];
     match (below, above) {
-        (Some(b), Some(a)) => {
-            for (k, n) in interior.iter_mut().enumerate() {
-                let fx = 0.0 + fx_of(b, k + 1, 0) + fx_of(b, k, 1);
-                let fx = fx + fx_of(a, k + 1, 3) + fx_of(a, k, 2);
-                let fy = 0.0 + fy_of(b, k + 1, 0) + fy_of(b, k, 1);
-                let fy = fy + fy_of(a, k + 1, 3) + fy_of(a, k, 2);
-                advance_node(n, fx, fy, false, s);
-            }
-        }
-        (Some(b), None) => {
-            for (k, n) in interior.iter_mut().enumerate() {
-                let fx = 0.0 + fx_of(b, k + 1, 0) + fx_of(b, k, 1);
-                let fy = 0.0 + fy_of(b, k + 1, 0) + fy_of(b, k, 1);
-                advance_node(n, fx, fy, false, s);
-            }
-        }
-        (None, Some(a)) => {
-            for (k, n) in interior.iter_mut().enumerate() {
-                let fx = 0.0 + fx_of(a, k + 1, 3) + fx_of(a, k, 2);
-                let fy = 0.0 + fy_of(a, k + 1, 3) + fy_of(a, k, 2);
-                advance_node(n, fx, fy, false, s);
-            }
-        }
+        (Some(b), Some(a)) => node_interior::<true, true, AVX2>(b, a, row, nx, s),
+        (Some(b), None) => node_interior::<true, false, AVX2>(b, empty, row, nx, s),
+        (None, Some(a)) => node_interior::<false, true, AVX2>(empty, a, row, nx, s),
         (None, None) => {
-            for n in interior.iter_mut() {
+            for n in row[1..nx].iter_mut() {
                 advance_node(n, 0.0, 0.0, false, s);
             }
+        }
+    }
+}
+
+/// The interior nodes `1 .. nx` of a row, with the zone row below (`BELOW`) and/or
+/// above (`ABOVE`), block by block so every corner force is read at a constant lane
+/// (zone `i − 1` of lane 0 is lane 3 of the block before). The sums are those of
+/// [`gather`], term for term. With `AVX2` (the processor has it) the blocks of four
+/// interior nodes go through [`node_block_avx2`]; the first block (node 0 is an edge
+/// node) and a partial last one take the lane loop here.
+#[inline(always)]
+fn node_interior<const BELOW: bool, const ABOVE: bool, const AVX2: bool>(
+    below: &[Zone4],
+    above: &[Zone4],
+    row: &mut [Node],
+    nx: usize,
+    s: Steps,
+) {
+    // Blocks 1 .. full hold four interior nodes each.
+    let full = (nx / LANES).max(1);
+    let vector_blocks = if AVX2 && cfg!(target_arch = "x86_64") {
+        1..full
+    } else {
+        1..1
+    };
+    for j in (0..nx.div_ceil(LANES)).filter(|j| !vector_blocks.contains(j)) {
+        for k in 0..LANES {
+            let i = j * LANES + k;
+            if i == 0 || i >= nx {
+                continue;
+            }
+            let (jp, kp) = if k == 0 {
+                (j - 1, LANES - 1)
+            } else {
+                (j, k - 1)
+            };
+            let (mut fx, mut fy) = (0.0, 0.0);
+            if BELOW {
+                fx = fx + below[j].fx[0].0[k] + below[jp].fx[1].0[kp];
+                fy = fy + below[j].fy[0].0[k] + below[jp].fy[1].0[kp];
+            }
+            if ABOVE {
+                fx = fx + above[j].fx[3].0[k] + above[jp].fx[2].0[kp];
+                fy = fy + above[j].fy[3].0[k] + above[jp].fy[2].0[kp];
+            }
+            advance_node(&mut row[i], fx, fy, false, s);
+        }
+    }
+    #[cfg(target_arch = "x86_64")]
+    for j in vector_blocks {
+        let nodes: &mut [Node; LANES] = match (&mut row[j * LANES..(j + 1) * LANES]).try_into() {
+            Ok(n) => n,
+            Err(_) => unreachable!("a block of LANES nodes"),
+        };
+        // SAFETY: `vector_blocks` is non-empty only with `AVX2`: the processor has it.
+        unsafe {
+            node_block_avx2::<BELOW, ABOVE>(below.get(j - 1..=j), above.get(j - 1..=j), nodes, s)
+        };
+    }
+}
+
+/// Four interior nodes `4j .. 4j + 4` of a row at once ([`node_interior`]), with AVX2:
+/// the nodes' `(x, y, vx, vy)` and `(vcx, vcy, mass, 1/mass)` halves transposed into
+/// lanes, the corner forces read as vectors (zone `i − 1` by a lane rotation), the
+/// update of [`advance_node`] per lane, and the transpose back. `below` and `above`
+/// hold blocks `j − 1` and `j` of the zone rows (`None` where there is no row).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn node_block_avx2<const BELOW: bool, const ABOVE: bool>(
+    below: Option<&[Zone4]>,
+    above: Option<&[Zone4]>,
+    nodes: &mut [Node; LANES],
+    s: Steps,
+) {
+    use std::arch::x86_64::{
+        __m256d, _mm256_add_pd, _mm256_blend_pd, _mm256_load_pd, _mm256_loadu_pd, _mm256_mul_pd,
+        _mm256_permute2f128_pd, _mm256_permute4x64_pd, _mm256_set1_pd, _mm256_setzero_pd,
+        _mm256_store_pd, _mm256_unpackhi_pd, _mm256_unpacklo_pd,
+    };
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn ld(v: &V) -> __m256d {
+        // SAFETY: `v.0` holds four f64.
+        unsafe { _mm256_loadu_pd(v.0.as_ptr()) }
+    }
+    // Lanes [p3, c0, c1, c2]: zone i − 1 of each lane, from this block `c` and the
+    // previous one `p`.
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn before(p: &V, c: &V) -> __m256d {
+        _mm256_blend_pd::<0b0001>(
+            _mm256_permute4x64_pd::<0b10_01_00_11>(ld(c)),
+            _mm256_permute4x64_pd::<0b10_01_00_11>(ld(p)),
+        )
+    }
+    #[target_feature(enable = "avx2")]
+    #[inline]
+    fn transpose(r: [__m256d; 4]) -> [__m256d; 4] {
+        let t0 = _mm256_unpacklo_pd(r[0], r[1]);
+        let t1 = _mm256_unpackhi_pd(r[0], r[1]);
+        let t2 = _mm256_unpacklo_pd(r[2], r[3]);
+        let t3 = _mm256_unpackhi_pd(r[2], r[3]);
+        [
+            _mm256_permute2f128_pd::<0x20>(t0, t2),
+            _mm256_permute2f128_pd::<0x20>(t1, t3),
+            _mm256_permute2f128_pd::<0x31>(t0, t2),
+            _mm256_permute2f128_pd::<0x31>(t1, t3),
+        ]
+    }
+    const _: () = assert!(std::mem::size_of::<Node>() == 64 && LANES == 4);
+    let zero = _mm256_setzero_pd();
+    let (mut fx, mut fy) = (zero, zero);
+    if let (true, Some([p, c])) = (BELOW, below) {
+        fx = _mm256_add_pd(_mm256_add_pd(fx, ld(&c.fx[0])), before(&p.fx[1], &c.fx[1]));
+        fy = _mm256_add_pd(_mm256_add_pd(fy, ld(&c.fy[0])), before(&p.fy[1], &c.fy[1]));
+    }
+    if let (true, Some([p, c])) = (ABOVE, above) {
+        fx = _mm256_add_pd(_mm256_add_pd(fx, ld(&c.fx[3])), before(&p.fx[2], &c.fx[2]));
+        fy = _mm256_add_pd(_mm256_add_pd(fy, ld(&c.fy[3])), before(&p.fy[2], &c.fy[2]));
+    }
+    let base = nodes.as_mut_ptr().cast::<f64>();
+    // SAFETY: four 64-byte aligned `repr(C)` nodes of eight f64 each, read and written
+    // through a pointer to the whole array.
+    let (lo, hi) = unsafe {
+        (
+            transpose([0, 1, 2, 3].map(|k| _mm256_load_pd(base.add(8 * k)))),
+            transpose([0, 1, 2, 3].map(|k| _mm256_load_pd(base.add(8 * k + 4)))),
+        )
+    };
+    let [x, y, vx, vy] = lo;
+    let [_, _, mass, inv_mass] = hi;
+    // advance_node with fix_x = false, operation for operation.
+    let dtn = _mm256_set1_pd(0.5 * (s.prev + s.next));
+    let half_prev = _mm256_set1_pd(0.5 * s.prev);
+    let next = _mm256_set1_pd(s.next);
+    let ax = _mm256_mul_pd(fx, inv_mass);
+    let ay = _mm256_mul_pd(fy, inv_mass);
+    let vcx = _mm256_add_pd(vx, _mm256_mul_pd(half_prev, ax));
+    let vcy = _mm256_add_pd(vy, _mm256_mul_pd(half_prev, ay));
+    let vx = _mm256_add_pd(vx, _mm256_mul_pd(ax, dtn));
+    let vy = _mm256_add_pd(vy, _mm256_mul_pd(ay, dtn));
+    let x = _mm256_add_pd(x, _mm256_mul_pd(vx, next));
+    let y = _mm256_add_pd(y, _mm256_mul_pd(vy, next));
+    let lo = transpose([x, y, vx, vy]);
+    let hi = transpose([vcx, vcy, mass, inv_mass]);
+    for k in 0..LANES {
+        // SAFETY: as for the loads.
+        unsafe {
+            _mm256_store_pd(base.add(8 * k), lo[k]);
+            _mm256_store_pd(base.add(8 * k + 4), hi[k]);
         }
     }
 }
@@ -943,7 +1319,8 @@ mod tests {
         assert_eq!(ra.to_bits(), rb.to_bits());
         let bits = |z: &Zone| {
             [
-                z.e, z.p, z.q, z.sxx, z.syy, z.sxy, z.eps_p, z.c, z.fx[2], z.fy[1],
+                z.e, z.p, z.q, z.sxx, z.syy, z.sxy, z.eps_p, z.c, z.fx[0], z.fx[1], z.fx[2],
+                z.fx[3], z.fy[0], z.fy[1], z.fy[2], z.fy[3], z.hg_power,
             ]
             .map(f64::to_bits)
         };
@@ -976,11 +1353,106 @@ mod tests {
     }
 
     #[test]
+    fn packed_health_check_agrees_with_lanes() {
+        // Each check failing in one lane, and values at the edges of each test: the
+        // AVX2 check must accept and reject exactly what the lane-wise one does.
+        let ok = Health {
+            am: V::splat(1e-8),
+            an: V::splat(1e-8),
+            eta: V::splat(0.1),
+            eta_max: V::splat(0.5),
+            reentrant: V::splat(1.0),
+            e: V::splat(-3.0),
+            p: V::splat(-0.0),
+            sxx: V::splat(1e9),
+            syy: V::splat(f64::MAX),
+            sxy: V::splat(f64::MIN_POSITIVE),
+        };
+        let bad = [
+            0.0,
+            -0.0,
+            -1e-30,
+            f64::NAN,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        let mut cases = vec![ok];
+        for k in 0..LANES {
+            for &x in &bad {
+                let lane = |v: V| {
+                    let mut v = v;
+                    v.0[k] = x;
+                    v
+                };
+                cases.push(Health {
+                    am: lane(ok.am),
+                    ..ok
+                });
+                cases.push(Health {
+                    an: lane(ok.an),
+                    ..ok
+                });
+                cases.push(Health {
+                    e: lane(ok.e),
+                    ..ok
+                });
+                cases.push(Health {
+                    p: lane(ok.p),
+                    ..ok
+                });
+                cases.push(Health {
+                    sxx: lane(ok.sxx),
+                    ..ok
+                });
+                cases.push(Health {
+                    syy: lane(ok.syy),
+                    ..ok
+                });
+                cases.push(Health {
+                    sxy: lane(ok.sxy),
+                    ..ok
+                });
+                cases.push(Health {
+                    eta: lane(ok.eta),
+                    ..ok
+                });
+            }
+            for x in [0.5, 0.6, f64::NAN] {
+                let mut eta = ok.eta;
+                eta.0[k] = x;
+                cases.push(Health { eta, ..ok });
+            }
+            for x in [1.0, 2.0, 4.0] {
+                let mut reentrant = ok.reentrant;
+                reentrant.0[k] = x;
+                cases.push(Health { reentrant, ..ok });
+            }
+        }
+        let mut rejected = 0;
+        for h in &cases {
+            let want = h.fine();
+            rejected += usize::from(!want);
+            #[cfg(target_arch = "x86_64")]
+            if std::arch::is_x86_feature_detected!("avx2") {
+                // SAFETY: the processor has AVX2 (checked just above).
+                assert_eq!(unsafe { h.fine_avx2() }, want);
+            }
+        }
+        // Accepted per lane, by hand: +∞ area (2 cases: finiteness is checked on the
+        // state), a zero or tiny state value (3 values × 5 fields), η of 0, −0, −1e-30 or
+        // −∞ (4), one re-entrant corner (1): 22; and the good case.
+        assert!(ok.fine());
+        assert_eq!(rejected, cases.len() - 1 - 22 * LANES);
+    }
+
+    #[test]
     fn node_row_fast_path_equals_gather() {
         // Random corner forces on two zone rows; every node of the row between them
         // must get exactly the bits of `gather` + `advance_node`.
+        // 13 columns: a first block with the edge node, two full interior blocks (the
+        // AVX2 path where the processor has it) and a partial last block.
         let l = Layout {
-            nx: 6,
+            nx: 13,
             nyf: 2,
             nyt: 3,
             periodic: true,
@@ -1016,11 +1488,10 @@ mod tests {
                     let mut want = node;
                     let (fx, fy) = gather(&l, zones, 0, r, i);
                     advance_node(&mut want, fx, fy, !periodic && (i == 0 || i == l.nx), s);
-                    assert_eq!(
-                        (n.vx.to_bits(), n.vy.to_bits(), n.x.to_bits()),
-                        (want.vx.to_bits(), want.vy.to_bits(), want.x.to_bits()),
-                        "row {r} column {i}"
-                    );
+                    let bits = |n: &Node| {
+                        [n.x, n.y, n.vx, n.vy, n.vcx, n.vcy, n.mass, n.inv_mass].map(f64::to_bits)
+                    };
+                    assert_eq!(bits(n), bits(&want), "row {r} column {i}");
                 }
             }
         }

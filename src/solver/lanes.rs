@@ -74,6 +74,268 @@ impl Lane for V {
 /// One flag per lane.
 pub type Mask = [bool; LANES];
 
+/// The lane arithmetic of the zone kernel ([`super::step::update_zones`]), which is
+/// written once over this trait: [`V`] (portable, one `f64` array, left to the
+/// compiler's vectorizer) and, on x86-64, [`avx::Y`] (one AVX register, explicit
+/// instructions). Every operation is the scalar IEEE operation per lane, so both give
+/// the same bits.
+pub trait Lanes:
+    Lane
+    + Neg<Output = Self>
+    + Add<f64, Output = Self>
+    + Sub<f64, Output = Self>
+    + Mul<f64, Output = Self>
+    + Div<f64, Output = Self>
+{
+    /// One flag per lane.
+    type M: Copy;
+    /// From the lanes of `v`.
+    fn from_v(v: V) -> Self;
+    /// The lanes as a [`V`].
+    fn to_v(self) -> V;
+    /// Smaller of the two per lane (`o` where either is NaN).
+    fn min(self, o: Self) -> Self;
+    /// Square root per lane.
+    fn sqrt(self) -> Self;
+    /// `self > o` per lane (false where either is NaN).
+    fn gt(self, o: Self) -> Self::M;
+    /// `self < o` per lane (false where either is NaN).
+    fn lt(self, o: Self) -> Self::M;
+    /// 1 where `self <= o`, else 0 (0 where either is NaN).
+    fn le_count(self, o: Self) -> Self;
+    /// `a` where `m`, else `b`.
+    fn select(m: Self::M, a: Self, b: Self) -> Self;
+    /// Both flags.
+    fn and(a: Self::M, b: Self::M) -> Self::M;
+    /// Any flag set.
+    fn any(m: Self::M) -> bool;
+    /// The flags as a [`Mask`].
+    fn mask(m: Self::M) -> Mask;
+}
+
+impl Lanes for V {
+    type M = Mask;
+
+    #[inline(always)]
+    fn from_v(v: V) -> V {
+        v
+    }
+
+    #[inline(always)]
+    fn to_v(self) -> V {
+        self
+    }
+
+    #[inline(always)]
+    fn min(self, o: V) -> V {
+        V::min(self, o)
+    }
+
+    #[inline(always)]
+    fn sqrt(self) -> V {
+        V::sqrt(self)
+    }
+
+    #[inline(always)]
+    fn gt(self, o: V) -> Mask {
+        V::gt(self, o)
+    }
+
+    #[inline(always)]
+    fn lt(self, o: V) -> Mask {
+        V::lt(self, o)
+    }
+
+    #[inline(always)]
+    fn le_count(self, o: V) -> V {
+        V::le_count(self, o)
+    }
+
+    #[inline(always)]
+    fn select(m: Mask, a: V, b: V) -> V {
+        V::select(m, a, b)
+    }
+
+    #[inline(always)]
+    fn and(a: Mask, b: Mask) -> Mask {
+        each(|k| a[k] && b[k])
+    }
+
+    #[inline(always)]
+    fn any(m: Mask) -> bool {
+        m.iter().any(|&b| b)
+    }
+
+    #[inline(always)]
+    fn mask(m: Mask) -> Mask {
+        m
+    }
+}
+
+/// [`Lanes`] in one AVX register.
+#[cfg(target_arch = "x86_64")]
+pub mod avx {
+    use super::{Lane, Lanes, Mask, V};
+    use std::arch::x86_64::{
+        __m256d, _mm256_add_pd, _mm256_and_pd, _mm256_blendv_pd, _mm256_cmp_pd, _mm256_div_pd,
+        _mm256_loadu_pd, _mm256_max_pd, _mm256_min_pd, _mm256_movemask_pd, _mm256_mul_pd,
+        _mm256_set1_pd, _mm256_sqrt_pd, _mm256_storeu_pd, _mm256_sub_pd, _mm256_xor_pd, _CMP_GT_OQ,
+        _CMP_LE_OQ, _CMP_LT_OQ,
+    };
+    use std::ops::{Add, Div, Mul, Neg, Sub};
+
+    /// Four `f64` lanes in an AVX register.
+    ///
+    /// Only the AVX2 build of the zone kernel makes these: it runs after
+    /// `is_x86_feature_detected!("avx2")`, and the operations (`#[inline(always)]`) are
+    /// compiled into it. Making one anywhere else is a bug (checked in debug builds).
+    #[derive(Debug, Clone, Copy)]
+    pub struct Y(__m256d);
+
+    /// Four lane flags: all bits set (true) or clear, as AVX compares give them.
+    #[derive(Debug, Clone, Copy)]
+    pub struct YMask(__m256d);
+
+    #[inline(always)]
+    fn avx_present() {
+        debug_assert!(std::arch::is_x86_feature_detected!("avx2"));
+    }
+
+    macro_rules! avx_binop {
+        ($tr:ident, $f:ident, $intr:ident) => {
+            impl $tr for Y {
+                type Output = Y;
+                #[inline(always)]
+                fn $f(self, o: Y) -> Y {
+                    // SAFETY: a `Y` exists only where the processor has AVX2 (see `Y`).
+                    Y(unsafe { $intr(self.0, o.0) })
+                }
+            }
+            impl $tr<f64> for Y {
+                type Output = Y;
+                #[inline(always)]
+                fn $f(self, o: f64) -> Y {
+                    self.$f(Y::splat(o))
+                }
+            }
+            impl $tr<Y> for f64 {
+                type Output = Y;
+                #[inline(always)]
+                fn $f(self, o: Y) -> Y {
+                    Y::splat(self).$f(o)
+                }
+            }
+        };
+    }
+    avx_binop!(Add, add, _mm256_add_pd);
+    avx_binop!(Sub, sub, _mm256_sub_pd);
+    avx_binop!(Mul, mul, _mm256_mul_pd);
+    avx_binop!(Div, div, _mm256_div_pd);
+
+    impl Neg for Y {
+        type Output = Y;
+        #[inline(always)]
+        fn neg(self) -> Y {
+            // SAFETY: as for the arithmetic. Flipping the sign bit is `-x` exactly.
+            Y(unsafe { _mm256_xor_pd(self.0, _mm256_set1_pd(-0.0)) })
+        }
+    }
+
+    impl Lane for Y {
+        #[inline(always)]
+        fn splat(x: f64) -> Y {
+            avx_present();
+            // SAFETY: see `Y`.
+            Y(unsafe { _mm256_set1_pd(x) })
+        }
+
+        #[inline(always)]
+        fn max(self, o: Y) -> Y {
+            // SAFETY: see `Y`. `maxpd` is `a > b ? a : b`, as `V::max`.
+            Y(unsafe { _mm256_max_pd(self.0, o.0) })
+        }
+    }
+
+    impl Lanes for Y {
+        type M = YMask;
+
+        #[inline(always)]
+        fn from_v(v: V) -> Y {
+            avx_present();
+            // SAFETY: see `Y`; `v.0` holds four f64.
+            Y(unsafe { _mm256_loadu_pd(v.0.as_ptr()) })
+        }
+
+        #[inline(always)]
+        fn to_v(self) -> V {
+            let mut v = V::splat(0.0);
+            // SAFETY: see `Y`; `v.0` holds four f64.
+            unsafe { _mm256_storeu_pd(v.0.as_mut_ptr(), self.0) };
+            v
+        }
+
+        #[inline(always)]
+        fn min(self, o: Y) -> Y {
+            // SAFETY: see `Y`. `minpd` is `a < b ? a : b`, as `V::min`.
+            Y(unsafe { _mm256_min_pd(self.0, o.0) })
+        }
+
+        #[inline(always)]
+        fn sqrt(self) -> Y {
+            // SAFETY: see `Y`. Correctly rounded, as `f64::sqrt`.
+            Y(unsafe { _mm256_sqrt_pd(self.0) })
+        }
+
+        #[inline(always)]
+        fn gt(self, o: Y) -> YMask {
+            // SAFETY: see `Y`. Ordered compare: false where either is NaN.
+            YMask(unsafe { _mm256_cmp_pd::<_CMP_GT_OQ>(self.0, o.0) })
+        }
+
+        #[inline(always)]
+        fn lt(self, o: Y) -> YMask {
+            // SAFETY: see `Y`.
+            YMask(unsafe { _mm256_cmp_pd::<_CMP_LT_OQ>(self.0, o.0) })
+        }
+
+        #[inline(always)]
+        fn le_count(self, o: Y) -> Y {
+            // SAFETY: see `Y`. The all-ones lanes of the compare keep 1.0, the others 0.
+            Y(unsafe {
+                _mm256_and_pd(
+                    _mm256_cmp_pd::<_CMP_LE_OQ>(self.0, o.0),
+                    _mm256_set1_pd(1.0),
+                )
+            })
+        }
+
+        #[inline(always)]
+        fn select(m: YMask, a: Y, b: Y) -> Y {
+            // SAFETY: see `Y`. `blendvpd` takes `a` where the flag's sign bit is set.
+            Y(unsafe { _mm256_blendv_pd(b.0, a.0, m.0) })
+        }
+
+        #[inline(always)]
+        fn and(a: YMask, b: YMask) -> YMask {
+            // SAFETY: see `Y`.
+            YMask(unsafe { _mm256_and_pd(a.0, b.0) })
+        }
+
+        #[inline(always)]
+        fn any(m: YMask) -> bool {
+            // SAFETY: see `Y`.
+            unsafe { _mm256_movemask_pd(m.0) != 0 }
+        }
+
+        #[inline(always)]
+        fn mask(m: YMask) -> Mask {
+            // SAFETY: see `Y`.
+            let bits = unsafe { _mm256_movemask_pd(m.0) };
+            [bits & 1 != 0, bits & 2 != 0, bits & 4 != 0, bits & 8 != 0]
+        }
+    }
+}
+
 impl V {
     /// All lanes `x`.
     #[inline(always)]

@@ -31,7 +31,7 @@
 //! - Time step: `dt = cfl · l_min / (β + sqrt(β² + c²))`, `β = Cl c + 2 Cq² l |d|`,
 //!   `l_min = A / longest diagonal`, `c² = c_bulk² + 4G/3ρ` (Wilkins 1964).
 
-use super::lanes::{corners4, each, Mask, LANES, V};
+use super::lanes::{corners4, each, Lanes, Mask, LANES, V};
 use super::material::eos::{linear_in_e_lanes, EosConsts};
 use super::material::strength::{return_map_lanes, HardeningLaw, ReturnConstants, ReturnTrial};
 use super::material::{EosKernel, MieGruneisen, StrengthModel};
@@ -123,28 +123,29 @@ impl ZoneFailure {
 /// `β0 = ½(y1 − y3)`, `β1 = ½(y2 − y0)`, `γ0 = ½(x3 − x1)`, `γ1 = ½(x0 − x2)` (the
 /// operator of the module docs: opposite corners carry opposite entries).
 #[derive(Clone, Copy)]
-struct Quad {
-    b0: V,
-    b1: V,
-    g0: V,
-    g1: V,
+struct Quad<W> {
+    b0: W,
+    b1: W,
+    g0: W,
+    g1: W,
 }
 
-impl Quad {
+impl<W: Lanes> Quad<W> {
     #[inline(always)]
-    fn of(x: &[V; 4], y: &[V; 4]) -> Quad {
+    fn of(x: &[W; 4], y: &[W; 4]) -> Quad<W> {
+        // `x·½` is `½·x` exactly (IEEE multiplication commutes).
         Quad {
-            b0: 0.5 * (y[1] - y[3]),
-            b1: 0.5 * (y[2] - y[0]),
-            g0: 0.5 * (x[3] - x[1]),
-            g1: 0.5 * (x[0] - x[2]),
+            b0: (y[1] - y[3]) * 0.5,
+            b1: (y[2] - y[0]) * 0.5,
+            g0: (x[3] - x[1]) * 0.5,
+            g1: (x[0] - x[2]) * 0.5,
         }
     }
 
     /// `A = Σ b_x x = 2(β0 γ1 − β1 γ0)` (half the cross product of the diagonals).
     #[inline(always)]
-    fn area(&self) -> V {
-        2.0 * (self.b0 * self.g1 - self.b1 * self.g0)
+    fn area(&self) -> W {
+        (self.b0 * self.g1 - self.b1 * self.g0) * 2.0
     }
 }
 
@@ -153,12 +154,12 @@ impl Quad {
 /// non-positive corner cross products mean a bow-tie (tangled) zone. Returns the
 /// number of such corners per lane (tangled: 2 or more).
 #[inline(always)]
-fn reentrant_corners(x: &[V; 4], y: &[V; 4]) -> V {
+fn reentrant_corners<W: Lanes>(x: &[W; 4], y: &[W; 4]) -> W {
     // Edges e_a = p_{a+1} − p_a; the corner-a cross product is e_a × (p_{a−1} − p_a)
     // = e_{a−1} × e_a.
     let ex = corners4(|a| x[(a + 1) % 4] - x[a]);
     let ey = corners4(|a| y[(a + 1) % 4] - y[a]);
-    let zero = V::splat(0.0);
+    let zero = W::splat(0.0);
     let cross = corners4(|a| {
         let p = (a + 3) % 4;
         (ex[p] * ey[a] - ey[p] * ex[a]).le_count(zero)
@@ -301,6 +302,8 @@ pub fn init_zone(z: &mut Zone, m: &ZoneMaterial, ph: &Physics, cell_m: f64) -> f
 /// portable lane arithmetic ([`Portable`]) or with AVX2 instructions (`Avx2`). Both
 /// move and compare the same values, so results are the same bits.
 pub trait Kernel: Copy {
+    /// The lane arithmetic.
+    type W: Lanes;
     /// The corners of zones `i0 .. i0 + n` ([`Corners::of_row`]).
     fn corners(self, top: &[Node], bot: &[Node], i0: usize, n: usize) -> Corners;
     /// Whether every lane passes the checks ([`Health::fine`]).
@@ -312,6 +315,8 @@ pub trait Kernel: Copy {
 pub struct Portable;
 
 impl Kernel for Portable {
+    type W = V;
+
     #[inline(always)]
     fn corners(self, top: &[Node], bot: &[Node], i0: usize, n: usize) -> Corners {
         Corners::of_row(top, bot, i0, n)
@@ -330,6 +335,8 @@ struct Avx2(());
 
 #[cfg(target_arch = "x86_64")]
 impl Kernel for Avx2 {
+    type W = super::lanes::avx::Y;
+
     #[inline(always)]
     fn corners(self, top: &[Node], bot: &[Node], i0: usize, n: usize) -> Corners {
         fn full(r: &[Node], i0: usize) -> Option<&[Node; LANES + 1]> {
@@ -517,91 +524,118 @@ pub fn update_zone(
 /// last zone, updated alike).
 #[inline(always)]
 #[allow(clippy::needless_range_loop)]
-pub fn update_zones(
+pub fn update_zones<K: Kernel>(
     zb: &mut Zone4,
     n: usize,
     c: &Corners,
     dt: f64,
     mats: &[ZoneMaterial],
     ph: &Physics,
-    kern: impl Kernel,
+    kern: K,
+) -> Result<V, (usize, ZoneFailure)> {
+    zone_kernel::<K::W>(zb, n, c, dt, mats, ph, |h| kern.fine(h))
+}
+
+/// [`update_zones`] in the lane arithmetic `W`, with the check `fine`. Scalars stand
+/// right of the lanes (`x * 0.5`, not `0.5 * x`): the same bits, as IEEE addition and
+/// multiplication commute, and the form every lane type has.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)]
+fn zone_kernel<W: Lanes>(
+    zb: &mut Zone4,
+    n: usize,
+    c: &Corners,
+    dt: f64,
+    mats: &[ZoneMaterial],
+    ph: &Physics,
+    fine: impl Fn(&Health) -> bool,
 ) -> Result<V, (usize, ZoneFailure)> {
     debug_assert!((1..=LANES).contains(&n));
-    let zero = V::splat(0.0);
+    let zero = W::splat(0.0);
+    let (cx, cy) = (c.x.map(W::from_v), c.y.map(W::from_v));
+    let (cvx, cvy) = (c.vx.map(W::from_v), c.vy.map(W::from_v));
     let mk: [&ZoneMaterial; LANES] = each(|k| &mats[zb.mat[k] as usize]);
     // Material constants per lane: broadcast when the lanes share a material (the rule).
     let same = zb.mat.iter().all(|&m| m == zb.mat[0]);
     let mv = |f: fn(&ZoneMaterial) -> f64| {
         if same {
-            V::splat(f(mk[0]))
+            W::splat(f(mk[0]))
         } else {
-            V::from_fn(|k| f(mk[k]))
+            W::from_v(V::from_fn(|k| f(mk[k])))
         }
     };
 
     // Geometry at n+1 and at the mid-step (x − ½dt v, whose operator entries follow from
     // the velocity differences across the diagonals), and the velocity gradient.
-    let dvx02 = c.vx[0] - c.vx[2];
-    let dvx13 = c.vx[1] - c.vx[3];
-    let dvy02 = c.vy[0] - c.vy[2];
-    let dvy13 = c.vy[1] - c.vy[3];
-    let qn = Quad::of(&c.x, &c.y);
+    let dvx02 = cvx[0] - cvx[2];
+    let dvx13 = cvx[1] - cvx[3];
+    let dvy02 = cvy[0] - cvy[2];
+    let dvy13 = cvy[1] - cvy[3];
+    let qn = Quad::of(&cx, &cy);
     let qdt = 0.25 * dt;
     let qm = Quad {
-        b0: qn.b0 - qdt * dvy13,
-        b1: qn.b1 + qdt * dvy02,
-        g0: qn.g0 + qdt * dvx13,
-        g1: qn.g1 - qdt * dvx02,
+        b0: qn.b0 - dvy13 * qdt,
+        b1: qn.b1 + dvy02 * qdt,
+        g0: qn.g0 + dvx13 * qdt,
+        g1: qn.g1 - dvx02 * qdt,
     };
     let am = qm.area();
-    let inv = 1.0 / am;
+    let inv = W::splat(1.0) / am;
     // Σ_a v_a b_a over the corners, with opposite corners' entries opposite.
     let l0 = qm.b0 * dvx02 + qm.b1 * dvx13; // ∂vx/∂x · A
     let l1 = qm.g0 * dvx02 + qm.g1 * dvx13; // ∂vx/∂y · A
     let l2 = qm.b0 * dvy02 + qm.b1 * dvy13; // ∂vy/∂x · A
     let l3 = qm.g0 * dvy02 + qm.g1 * dvy13; // ∂vy/∂y · A
     let (dxx, dyy) = (l0 * inv, l3 * inv);
-    let dxy = 0.5 * (l1 + l2) * inv;
-    let w = 0.5 * (l1 - l2) * inv;
+    let dxy = (l1 + l2) * 0.5 * inv;
+    let w = (l1 - l2) * 0.5 * inv;
     let d = dxx + dyy;
     let dneg = d.min(zero); // compression part of the divergence
     let an = qn.area();
-    let reentrant = reentrant_corners(&c.x, &c.y);
-    let mass = zb.mass;
-    let inv_mass = zb.inv_mass;
-    let ia = 1.0 / an;
+    let reentrant = reentrant_corners(&cx, &cy);
+    let mass = W::from_v(zb.mass);
+    let inv_mass = W::from_v(zb.inv_mass);
+    let ia = W::splat(1.0) / an;
     let rho_new = mass * ia;
     let v_new = an * inv_mass;
 
     // Artificial viscosity at n+½ (ρ and l² = A of the mid-step zone).
-    let c_old = zb.c;
-    let q = mass * inv * (ph.cq * ph.cq * am * dneg * dneg - ph.cl * am.sqrt() * c_old * dneg);
+    let c_old = W::from_v(zb.c);
+    let q = mass * inv * (am * (ph.cq * ph.cq) * dneg * dneg - am.sqrt() * ph.cl * c_old * dneg);
 
     // Deviatoric stress: Jaumann trial, then the radial return of the yielding lanes.
     let g = mv(|m| m.g);
-    let (sxx0, syy0, sxy0) = (zb.sxx, zb.syy, zb.sxy);
+    let (sxx0, syy0, sxy0) = (W::from_v(zb.sxx), W::from_v(zb.syy), W::from_v(zb.sxy));
     let dm = d * (1.0 / 3.0);
-    let g2 = 2.0 * g * dt;
-    let sxx = sxx0 + g2 * (dxx - dm) + 2.0 * w * sxy0 * dt;
-    let syy = syy0 + g2 * (dyy - dm) - 2.0 * w * sxy0 * dt;
+    let g2 = g * 2.0 * dt;
+    let sxx = sxx0 + g2 * (dxx - dm) + w * 2.0 * sxy0 * dt;
+    let syy = syy0 + g2 * (dyy - dm) - w * 2.0 * sxy0 * dt;
     let sxy = sxy0 + g2 * dxy + w * (syy0 - sxx0) * dt;
     let szz = -(sxx + syy);
-    let j2 = 1.5 * (sxx * sxx + syy * syy + szz * szz + 2.0 * sxy * sxy);
+    let j2 = (sxx * sxx + syy * syy + szz * szz + sxy * 2.0 * sxy) * 1.5;
     let has_g = g.gt(zero);
     let plastic = j2.gt(mv(|m| m.elastic_limit_sq));
     // Every lane, the spare ones too: they must stay copies of the row's last zone.
-    let yielding: Mask = each(|k| has_g[k] && plastic[k]);
+    let yielding = W::and(has_g, plastic);
     let mut flow = Flow {
-        sxx,
-        syy,
-        sxy,
+        sxx: sxx.to_v(),
+        syy: syy.to_v(),
+        sxy: sxy.to_v(),
         eps_p: zb.eps_p,
         eps_pow: zb.eps_pow_n,
         log_rate: zb.log_rate_p,
         rate_ratio: zb.rate_ratio_p,
     };
-    let not_converged = if yielding.iter().any(|&y| y) {
-        radial_return_lanes(&mk, same, yielding, g, dt, j2, &mut flow)
+    let not_converged = if W::any(yielding) {
+        radial_return_lanes(
+            &mk,
+            same,
+            W::mask(yielding),
+            g.to_v(),
+            dt,
+            j2.to_v(),
+            &mut flow,
+        )
     } else {
         [false; LANES]
     };
@@ -614,18 +648,18 @@ pub fn update_zones(
         log_rate,
         rate_ratio,
     } = flow;
-    let sxx = V::select(has_g, sxx, sxx0);
-    let syy = V::select(has_g, syy, syy0);
-    let sxy = V::select(has_g, sxy, sxy0);
-    let de_dev = dt
-        * am
+    let sxx = W::select(has_g, W::from_v(sxx), sxx0);
+    let syy = W::select(has_g, W::from_v(syy), syy0);
+    let sxy = W::select(has_g, W::from_v(sxy), sxy0);
+    let de_dev = am
+        * dt
         * inv_mass
-        * (0.5 * (sxx + sxx0) * dxx + 0.5 * (syy + syy0) * dyy + (sxy + sxy0) * dxy);
-    let de_hg = zb.hg_power * dt * inv_mass;
+        * ((sxx + sxx0) * 0.5 * dxx + (syy + syy0) * 0.5 * dyy + (sxy + sxy0) * dxy);
+    let de_hg = W::from_v(zb.hg_power) * dt * inv_mass;
 
     // Energy and pressure, exact for p = A(ρ) + B(ρ) e (Mie-Grüneisen,
     // `linear_in_e_lanes`).
-    let dv = (an - zb.area) * inv_mass;
+    let dv = (an - W::from_v(zb.area)) * inv_mass;
     let ec = EosConsts {
         r0: mv(|m| m.eos_kernel.r0),
         k0: mv(|m| m.eos_kernel.k0),
@@ -635,24 +669,24 @@ pub fn update_zones(
         half_inv_r0: mv(|m| m.eos_kernel.half_inv_r0),
     };
     let (eta, pa, pb, dpa, dpb) = linear_in_e_lanes(&ec, rho_new, v_new);
-    let e0 = zb.e + de_dev + de_hg;
-    let p_old = zb.p;
-    let e_free = (e0 - (0.5 * (p_old + pa) + q) * dv) / (1.0 + 0.5 * pb * dv);
+    let e0 = W::from_v(zb.e) + de_dev + de_hg;
+    let p_old = W::from_v(zb.p);
+    let e_free = (e0 - ((p_old + pa) * 0.5 + q) * dv) / (pb * 0.5 * dv + 1.0);
     let p_free = pa + pb * e_free;
     let p_min = mv(|m| m.p_min);
     let cut = p_free.lt(p_min);
-    let p = V::select(cut, p_min, p_free);
-    let e = V::select(cut, e0 - (0.5 * (p_old + p_min) + q) * dv, e_free);
+    let p = W::select(cut, p_min, p_free);
+    let e = W::select(cut, e0 - ((p_old + p_min) * 0.5 + q) * dv, e_free);
 
     // Sound speed and signal rate at the new state (1/l_min = longest diagonal / A).
     let cb2 = (dpa + dpb * e + p * pb * v_new * v_new).max(mv(|m| m.eos_kernel.c2_floor));
     let c2 = cb2 + mv(|m| m.g4_3) * v_new;
     let cs = c2.sqrt();
     let ln_ = an.sqrt();
-    let beta = ph.cl * cs + 2.0 * ph.cq * ph.cq * ln_ * (-dneg);
+    let beta = cs * ph.cl + ln_ * (2.0 * ph.cq * ph.cq) * (-dneg);
     // Longest diagonal² = 4 max(β1² + γ1², β0² + γ0²).
     let half_diag2 = (qn.b1 * qn.b1 + qn.g1 * qn.g1).max(qn.b0 * qn.b0 + qn.g0 * qn.g0);
-    let rate = (beta + (beta * beta + c2).sqrt()) * (2.0 * half_diag2.sqrt() * ia);
+    let rate = (beta + (beta * beta + c2).sqrt()) * (half_diag2.sqrt() * 2.0 * ia);
 
     // Corner forces for the next node update, f_a = −σ·b_a: stress part (opposite
     // corners opposite).
@@ -668,15 +702,20 @@ pub fn update_zones(
     // = [1 − u0, −1 − u1, 1 + u0, −1 + u1] with u_a = (Γ·x β_a + Γ·y γ_a)/A.
     let mut hg_power = zero;
     if ph.hourglass > 0.0 {
-        let gx = c.x[0] - c.x[1] + c.x[2] - c.x[3];
-        let gy = c.y[0] - c.y[1] + c.y[2] - c.y[3];
+        let gx = cx[0] - cx[1] + cx[2] - cx[3];
+        let gy = cy[0] - cy[1] + cy[2] - cy[3];
         let u0 = (gx * qn.b0 + gy * qn.g0) * ia;
         let u1 = (gx * qn.b1 + gy * qn.g1) * ia;
-        let gam = [1.0 - u0, -1.0 - u1, 1.0 + u0, -1.0 + u1];
+        let gam = [
+            W::splat(1.0) - u0,
+            W::splat(-1.0) - u1,
+            u0 + 1.0,
+            u1 + (-1.0),
+        ];
         // Σ γ_a v_a = Γ·v − u0 (v0 − v2) − u1 (v1 − v3).
-        let qx = c.vx[0] - c.vx[1] + c.vx[2] - c.vx[3] - u0 * dvx02 - u1 * dvx13;
-        let qy = c.vy[0] - c.vy[1] + c.vy[2] - c.vy[3] - u0 * dvy02 - u1 * dvy13;
-        let coef = 0.25 * ph.hourglass * rho_new * cs * ln_;
+        let qx = cvx[0] - cvx[1] + cvx[2] - cvx[3] - u0 * dvx02 - u1 * dvx13;
+        let qy = cvy[0] - cvy[1] + cvy[2] - cvy[3] - u0 * dvy02 - u1 * dvy13;
+        let coef = rho_new * (0.25 * ph.hourglass) * cs * ln_;
         let (cx, cy) = (coef * qx, coef * qy);
         for a in 0..4 {
             fx[a] = fx[a] - cx * gam[a];
@@ -688,36 +727,38 @@ pub fn update_zones(
     // Failures, before any store: whether there is one (`fine`), then, only if there
     // is, which lane fails and why, in the order the scalar update would meet them.
     let health = Health {
-        am,
-        an,
-        eta,
-        eta_max: mv(|m| m.eos_kernel.eta_max),
-        reentrant,
-        e,
-        p,
-        sxx,
-        syy,
-        sxy,
+        am: am.to_v(),
+        an: an.to_v(),
+        eta: eta.to_v(),
+        eta_max: mv(|m| m.eos_kernel.eta_max).to_v(),
+        reentrant: reentrant.to_v(),
+        e: e.to_v(),
+        p: p.to_v(),
+        sxx: sxx.to_v(),
+        syy: syy.to_v(),
+        sxy: sxy.to_v(),
     };
-    let fine = !not_converged.iter().any(|&b| b) && kern.fine(&health);
+    let fine = !not_converged.iter().any(|&b| b) && fine(&health);
     for k in 0..if fine { 0 } else { n } {
-        let (am_ok, an_ok, eos_ok) = (am.gt(zero), an.gt(zero), eta.lt(health.eta_max));
-        let tangle = reentrant.gt(V::splat(1.5));
+        let h = &health;
+        let zero = V::splat(0.0);
+        let (am_ok, an_ok, eos_ok) = (h.am.gt(zero), h.an.gt(zero), h.eta.lt(h.eta_max));
+        let tangle = h.reentrant.gt(V::splat(1.5));
         let finite = [
-            e.finite(),
-            p.finite(),
-            sxx.finite(),
-            syy.finite(),
-            sxy.finite(),
+            h.e.finite(),
+            h.p.finite(),
+            h.sxx.finite(),
+            h.syy.finite(),
+            h.sxy.finite(),
         ];
         let reason = if !am_ok[k] {
-            Some(if am.0[k].is_finite() {
+            Some(if h.am.0[k].is_finite() {
                 ZoneFailure::Inverted
             } else {
                 ZoneFailure::NotFinite
             })
         } else if !an_ok[k] || tangle[k] {
-            Some(if an.0[k].is_finite() {
+            Some(if h.an.0[k].is_finite() {
                 ZoneFailure::Inverted
             } else {
                 ZoneFailure::NotFinite
@@ -735,23 +776,23 @@ pub fn update_zones(
             return Err((k, r));
         }
     }
-    zb.area = an;
-    zb.rho = rho_new;
-    zb.e = e;
-    zb.p = p;
-    zb.q = q;
-    zb.sxx = sxx;
-    zb.syy = syy;
-    zb.sxy = sxy;
+    zb.area = health.an;
+    zb.rho = rho_new.to_v();
+    zb.e = health.e;
+    zb.p = health.p;
+    zb.q = q.to_v();
+    zb.sxx = health.sxx;
+    zb.syy = health.syy;
+    zb.sxy = health.sxy;
     zb.eps_p = eps_p;
     zb.eps_pow_n = eps_pow;
     zb.log_rate_p = log_rate;
     zb.rate_ratio_p = rate_ratio;
-    zb.c = cs;
-    zb.hg_power = hg_power;
-    zb.fx = fx;
-    zb.fy = fy;
-    Ok(rate)
+    zb.c = cs.to_v();
+    zb.hg_power = hg_power.to_v();
+    zb.fx = fx.map(W::to_v);
+    zb.fy = fy.map(W::to_v);
+    Ok(rate.to_v())
 }
 
 /// The plastic state of a zone kernel call's lanes, which the radial return updates.

@@ -145,7 +145,23 @@ pub fn place(
 }
 
 impl Inclusions {
+    /// Whether the point (x, y) lies inside one of the circles `which` (x periodic; the
+    /// test of [`Inclusions::contains`]).
+    fn in_any(&self, which: &[usize], x: f64, y: f64) -> bool {
+        let r2 = self.radius_m * self.radius_m;
+        which.iter().any(|&k| {
+            let (cx, cy) = self.centres_m[k];
+            let mut dx = (x - cx).abs();
+            if dx > 0.5 * self.width_m {
+                dx = self.width_m - dx;
+            }
+            let dy = y - cy;
+            dx * dx + dy * dy <= r2
+        })
+    }
+
     /// Whether the point (x, y) lies inside a circle (x periodic).
+    #[cfg(test)]
     fn contains(&self, grid: &Grid, x: f64, y: f64) -> bool {
         let r2 = self.radius_m * self.radius_m;
         let (bx, by) = grid.bin(x, y);
@@ -185,14 +201,25 @@ impl Inclusions {
             .enumerate()
             .map(|(j, row)| {
                 let mut count = 0usize;
+                let mut near = Vec::new();
+                let sample =
+                    |i: usize, s: usize| (i as f64 + (s as f64 + 0.5) / SUBSAMPLES as f64) * cell_m;
                 for (i, m) in row.iter_mut().enumerate() {
+                    // The circles that can hold a sample of this zone: those in the bins
+                    // next to the bins of its first and last samples (a superset of each
+                    // sample's own search in `contains`, so the same answers).
+                    let (lo, hi) = (
+                        grid.bin(sample(i, 0), sample(j, 0)),
+                        grid.bin(sample(i, SUBSAMPLES - 1), sample(j, SUBSAMPLES - 1)),
+                    );
+                    grid.circles_near(lo, hi, &mut near);
                     let mut inside = 0;
-                    for sj in 0..SUBSAMPLES {
-                        for si in 0..SUBSAMPLES {
-                            let x = (i as f64 + (si as f64 + 0.5) / SUBSAMPLES as f64) * cell_m;
-                            let y = (j as f64 + (sj as f64 + 0.5) / SUBSAMPLES as f64) * cell_m;
-                            if self.contains(&grid, x, y) {
-                                inside += 1;
+                    if !near.is_empty() {
+                        for sj in 0..SUBSAMPLES {
+                            for si in 0..SUBSAMPLES {
+                                if self.in_any(&near, sample(i, si), sample(j, sj)) {
+                                    inside += 1;
+                                }
                             }
                         }
                     }
@@ -237,6 +264,22 @@ impl Grid {
             g.bins[by * nx + bx].push(k);
         }
         g
+    }
+
+    /// The circles in the bins from one bin before `lo` to one after `hi` (x wrapping
+    /// periodically), into `out`.
+    fn circles_near(&self, lo: (usize, usize), hi: (usize, usize), out: &mut Vec<usize>) {
+        out.clear();
+        // The columns `lo.0 − 1 ..= hi.0 + 1`, as offsets from `lo.0` (`hi.0` may have
+        // wrapped below `lo.0`), each at most once.
+        let span = (hi.0 + self.nx - lo.0) % self.nx + 3;
+        let (y0, y1) = (lo.1.saturating_sub(1), (hi.1 + 1).min(self.ny - 1));
+        for by in y0..=y1 {
+            for d in 0..span.min(self.nx) {
+                let bx = (lo.0 + self.nx - 1 + d) % self.nx;
+                out.extend_from_slice(&self.bins[by * self.nx + bx]);
+            }
+        }
     }
 
     fn bin(&self, x: f64, y: f64) -> (usize, usize) {
@@ -288,6 +331,39 @@ mod tests {
         let full = std::f64::consts::PI;
         assert!((clipped_area(5.0, r, 10.0) - full).abs() < 1e-12);
         assert!((clipped_area(0.0, r, 10.0) - full / 2.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn zone_mask_matches_point_by_point_sampling() {
+        // Every zone's samples tested against the grid search of `contains`: the mask
+        // from the per-zone candidate lists must be the same, zone for zone. A narrow
+        // strip (two bins across) and coarse zones stress the wrap and bin edges.
+        for (w, t, d, cell, seed) in [
+            (4e-3, 2e-3, 1e-3, 20e-6, 3),
+            (2.2e-3, 1.5e-3, 1e-3, 55e-6, 5),
+            (3e-3, 3e-3, 0.4e-3, 33e-6, 9),
+        ] {
+            let inc = place(w, t, d, 0.23, 0.0, seed).unwrap();
+            let (nx, ny) = ((w / cell).round() as usize, (t / cell).round() as usize);
+            let (mask, _) = inc.zone_mask(nx, ny, cell);
+            let grid = Grid::new(&inc);
+            let half = SUBSAMPLES * SUBSAMPLES / 2;
+            for j in 0..ny {
+                for i in 0..nx {
+                    let mut inside = 0;
+                    for sj in 0..SUBSAMPLES {
+                        for si in 0..SUBSAMPLES {
+                            let x = (i as f64 + (si as f64 + 0.5) / SUBSAMPLES as f64) * cell;
+                            let y = (j as f64 + (sj as f64 + 0.5) / SUBSAMPLES as f64) * cell;
+                            inside += usize::from(inc.contains(&grid, x, y));
+                        }
+                    }
+                    let want = inside > half || (inside == half && (i + j) % 2 == 0);
+                    assert_eq!(mask[j * nx + i], want, "zone ({i}, {j}) of {w} × {t}");
+                }
+            }
+            assert!(mask.iter().any(|&m| m) && !mask.iter().all(|&m| m));
+        }
     }
 
     #[test]

@@ -111,6 +111,81 @@ pub trait Lanes:
     fn any(m: Self::M) -> bool;
     /// The flags as a [`Mask`].
     fn mask(m: Self::M) -> Mask;
+    /// Flags from a [`Mask`].
+    fn from_mask(m: Mask) -> Self::M;
+    /// Either flag.
+    fn or(a: Self::M, b: Self::M) -> Self::M;
+    /// The flag negated.
+    fn not(a: Self::M) -> Self::M;
+    /// `self <= o` per lane (false where either is NaN).
+    fn le(self, o: Self) -> Self::M;
+    /// Lanes that are NaN.
+    fn is_nan(self) -> Self::M;
+    /// Lanes that are finite.
+    fn is_finite(self) -> Self::M;
+    /// Absolute value per lane.
+    fn abs(self) -> Self;
+    /// `2^k` from `t = k + 1.5·2^52` (an integer `k` held in the low mantissa bits):
+    /// the exponent bits `(bits(t) + 1023) << 52`, wrapping.
+    fn pow2_from_shifted(t: Self) -> Self;
+    /// `e^x` per lane ([`exp_lanes`]).
+    #[inline(always)]
+    fn exp(self) -> Self {
+        exp_lanes(self)
+    }
+}
+
+/// `e^x` per lane, within two units in the last place (Cody–Waite reduction
+/// `x = k ln2 + r`, `|r| ≤ ½ ln2`, with `ln2` split in two; Taylor series of `e^r` to
+/// degree 13, whose truncation is below `4e-18`; `2^k` built in the exponent bits).
+/// Lanes with `|x| > 708` or NaN take [`f64::exp`]. One code for every lane type, so
+/// they give the same bits.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // lanes are indexed alike across arrays
+pub fn exp_lanes<W: Lanes>(x_in: W) -> W {
+    // 1.5·2^52: adding it rounds to an integer, which lands in the low mantissa bits.
+    const SHIFT: f64 = 6_755_399_441_055_744.0;
+    const LOG2E: f64 = std::f64::consts::LOG2_E;
+    // ln 2 = LN2_HI + LN2_LO, LN2_HI with 21 trailing zero bits (k·LN2_HI is exact).
+    const LN2_HI: f64 = 0.693_147_180_369_123_8;
+    const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
+    // 1/k!, k = 2..=13.
+    const INV_FACT: [f64; 12] = [
+        0.5,
+        0.166_666_666_666_666_66,
+        0.041_666_666_666_666_664,
+        0.008_333_333_333_333_333,
+        0.001_388_888_888_888_889,
+        0.000_198_412_698_412_698_4,
+        2.480_158_730_158_73e-5,
+        2.755_731_922_398_589_3e-6,
+        2.755_731_922_398_589e-7,
+        2.505_210_838_544_172e-8,
+        2.087_675_698_786_81e-9,
+        1.605_904_383_682_161_3e-10,
+    ];
+    let outside = W::or(x_in.is_nan(), x_in.abs().gt(W::splat(708.0)));
+    let x = W::select(outside, W::splat(0.0), x_in);
+    let t = x * LOG2E + SHIFT;
+    let kf = t - SHIFT;
+    let r = (x - kf * LN2_HI) - kf * LN2_LO;
+    let mut p = r * INV_FACT[11] + INV_FACT[10];
+    for &c in INV_FACT[..10].iter().rev() {
+        p = p * r + c;
+    }
+    p = (p * r + 1.0) * r + 1.0;
+    let mut e = p * W::pow2_from_shifted(t);
+    if W::any(outside) {
+        let (out, xs) = (W::mask(outside), x_in.to_v());
+        let mut ev = e.to_v();
+        for k in 0..LANES {
+            if out[k] {
+                ev.0[k] = xs.0[k].exp();
+            }
+        }
+        e = W::from_v(ev);
+    }
+    e
 }
 
 impl Lanes for V {
@@ -170,6 +245,53 @@ impl Lanes for V {
     fn mask(m: Mask) -> Mask {
         m
     }
+
+    #[inline(always)]
+    fn from_mask(m: Mask) -> Mask {
+        m
+    }
+
+    #[inline(always)]
+    fn or(a: Mask, b: Mask) -> Mask {
+        each(|k| a[k] || b[k])
+    }
+
+    #[inline(always)]
+    fn not(a: Mask) -> Mask {
+        each(|k| !a[k])
+    }
+
+    #[inline(always)]
+    fn le(self, o: V) -> Mask {
+        V::le(self, o)
+    }
+
+    #[inline(always)]
+    fn is_nan(self) -> Mask {
+        self.test(self, |a, _| a.is_nan())
+    }
+
+    #[inline(always)]
+    fn is_finite(self) -> Mask {
+        self.finite()
+    }
+
+    #[inline(always)]
+    fn abs(self) -> V {
+        V::abs(self)
+    }
+
+    #[inline(always)]
+    fn pow2_from_shifted(t: V) -> V {
+        V(each(|k| {
+            f64::from_bits(t.0[k].to_bits().wrapping_add(1023) << 52)
+        }))
+    }
+
+    #[inline(always)]
+    fn exp(self) -> V {
+        V::exp(self)
+    }
 }
 
 /// [`Lanes`] in one AVX register.
@@ -177,10 +299,12 @@ impl Lanes for V {
 pub mod avx {
     use super::{Lane, Lanes, Mask, V};
     use std::arch::x86_64::{
-        __m256d, _mm256_add_pd, _mm256_and_pd, _mm256_blendv_pd, _mm256_cmp_pd, _mm256_div_pd,
+        __m256d, _mm256_add_epi64, _mm256_add_pd, _mm256_and_pd, _mm256_andnot_pd,
+        _mm256_blendv_pd, _mm256_castpd_si256, _mm256_castsi256_pd, _mm256_cmp_pd, _mm256_div_pd,
         _mm256_loadu_pd, _mm256_max_pd, _mm256_min_pd, _mm256_movemask_pd, _mm256_mul_pd,
-        _mm256_set1_pd, _mm256_sqrt_pd, _mm256_storeu_pd, _mm256_sub_pd, _mm256_xor_pd, _CMP_GT_OQ,
-        _CMP_LE_OQ, _CMP_LT_OQ,
+        _mm256_or_pd, _mm256_set1_epi64x, _mm256_set1_pd, _mm256_set_epi64x, _mm256_slli_epi64,
+        _mm256_sqrt_pd, _mm256_storeu_pd, _mm256_sub_pd, _mm256_xor_pd, _CMP_GT_OQ, _CMP_LE_OQ,
+        _CMP_LT_OQ, _CMP_UNORD_Q,
     };
     use std::ops::{Add, Div, Mul, Neg, Sub};
 
@@ -333,6 +457,62 @@ pub mod avx {
             let bits = unsafe { _mm256_movemask_pd(m.0) };
             [bits & 1 != 0, bits & 2 != 0, bits & 4 != 0, bits & 8 != 0]
         }
+
+        #[inline(always)]
+        fn from_mask(m: Mask) -> YMask {
+            let f = |b: bool| -i64::from(b);
+            // SAFETY: see `Y`. `set_epi64x` takes the lanes last first.
+            YMask(unsafe {
+                _mm256_castsi256_pd(_mm256_set_epi64x(f(m[3]), f(m[2]), f(m[1]), f(m[0])))
+            })
+        }
+
+        #[inline(always)]
+        fn or(a: YMask, b: YMask) -> YMask {
+            // SAFETY: see `Y`.
+            YMask(unsafe { _mm256_or_pd(a.0, b.0) })
+        }
+
+        #[inline(always)]
+        fn not(a: YMask) -> YMask {
+            // SAFETY: see `Y`.
+            YMask(unsafe { _mm256_xor_pd(a.0, _mm256_castsi256_pd(_mm256_set1_epi64x(-1))) })
+        }
+
+        #[inline(always)]
+        fn le(self, o: Y) -> YMask {
+            // SAFETY: see `Y`.
+            YMask(unsafe { _mm256_cmp_pd::<_CMP_LE_OQ>(self.0, o.0) })
+        }
+
+        #[inline(always)]
+        fn is_nan(self) -> YMask {
+            // SAFETY: see `Y`. Unordered with itself exactly where NaN.
+            YMask(unsafe { _mm256_cmp_pd::<_CMP_UNORD_Q>(self.0, self.0) })
+        }
+
+        #[inline(always)]
+        fn is_finite(self) -> YMask {
+            // SAFETY: see `Y`. |x| < ∞ is false for ±∞ and NaN.
+            YMask(unsafe {
+                _mm256_cmp_pd::<_CMP_LT_OQ>(self.abs().0, _mm256_set1_pd(f64::INFINITY))
+            })
+        }
+
+        #[inline(always)]
+        fn abs(self) -> Y {
+            // SAFETY: see `Y`. Clearing the sign bit is `f64::abs` exactly.
+            Y(unsafe { _mm256_andnot_pd(_mm256_set1_pd(-0.0), self.0) })
+        }
+
+        #[inline(always)]
+        fn pow2_from_shifted(t: Y) -> Y {
+            // SAFETY: see `Y` (AVX2 has the 64-bit integer lanes).
+            Y(unsafe {
+                let bits = _mm256_add_epi64(_mm256_castpd_si256(t.0), _mm256_set1_epi64x(1023));
+                _mm256_castsi256_pd(_mm256_slli_epi64::<52>(bits))
+            })
+        }
     }
 }
 
@@ -412,56 +592,10 @@ impl V {
         self.map(f64::abs)
     }
 
-    /// `e^x` per lane, within two units in the last place (Cody–Waite reduction
-    /// `x = k ln2 + r`, `|r| ≤ ½ ln2`, with `ln2` split in two; Taylor series of `e^r` to
-    /// degree 13, whose truncation is below `4e-18`; `2^k` built in the exponent bits).
-    /// Lanes with `|x| > 708` or NaN take [`f64::exp`].
+    /// `e^x` per lane ([`exp_lanes`]).
     #[inline(always)]
-    #[allow(clippy::needless_range_loop)] // lanes are indexed alike across arrays
     pub fn exp(self) -> V {
-        // 1.5·2^52: adding it rounds to an integer, which lands in the low mantissa bits.
-        const SHIFT: f64 = 6_755_399_441_055_744.0;
-        const LOG2E: f64 = std::f64::consts::LOG2_E;
-        // ln 2 = LN2_HI + LN2_LO, LN2_HI with 21 trailing zero bits (k·LN2_HI is exact).
-        const LN2_HI: f64 = 0.693_147_180_369_123_8;
-        const LN2_LO: f64 = 1.908_214_929_270_587_7e-10;
-        // 1/k!, k = 2..=13.
-        const INV_FACT: [f64; 12] = [
-            0.5,
-            0.166_666_666_666_666_66,
-            0.041_666_666_666_666_664,
-            0.008_333_333_333_333_333,
-            0.001_388_888_888_888_889,
-            0.000_198_412_698_412_698_4,
-            2.480_158_730_158_73e-5,
-            2.755_731_922_398_589_3e-6,
-            2.755_731_922_398_589e-7,
-            2.505_210_838_544_172e-8,
-            2.087_675_698_786_81e-9,
-            1.605_904_383_682_161_3e-10,
-        ];
-        let outside: Mask = each(|k| self.0[k].is_nan() || self.0[k].abs() > 708.0);
-        let x = V::select(outside, V::splat(0.0), self);
-        let t = x * LOG2E + SHIFT;
-        let kf = t - SHIFT;
-        let r = (x - kf * LN2_HI) - kf * LN2_LO;
-        let mut p = r * INV_FACT[11] + INV_FACT[10];
-        for &c in INV_FACT[..10].iter().rev() {
-            p = p * r + c;
-        }
-        p = (p * r + 1.0) * r + 1.0;
-        let two_k = V(each(|k| {
-            f64::from_bits(t.0[k].to_bits().wrapping_add(1023) << 52)
-        }));
-        let mut e = p * two_k;
-        if outside.iter().any(|&o| o) {
-            for k in 0..LANES {
-                if outside[k] {
-                    e.0[k] = self.0[k].exp();
-                }
-            }
-        }
-        e
+        exp_lanes(self)
     }
 
     /// Lanes that are finite.
@@ -518,6 +652,70 @@ impl Neg for V {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn avx_lanes_give_the_portable_bits() {
+        use super::avx::Y;
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            return;
+        }
+        fn ops<W: Lanes>(a: V, b: V) -> ([V; 9], [Mask; 7]) {
+            let (x, y) = (W::from_v(a), W::from_v(b));
+            let vals = [
+                x + y * 3.0 - x / y,
+                -x * (y - 1.5),
+                x.sqrt(),
+                x.min(y),
+                x.max(y),
+                x.abs(),
+                (x * 1e-2).exp(),
+                x.le_count(y),
+                W::select(x.lt(y), x, y),
+            ]
+            .map(W::to_v);
+            let masks = [
+                x.gt(y),
+                x.lt(y),
+                x.le(y),
+                x.is_nan(),
+                x.is_finite(),
+                W::or(W::and(x.gt(y), y.is_finite()), W::not(x.le(y))),
+                W::from_mask([true, false, false, true]),
+            ]
+            .map(W::mask);
+            (vals, masks)
+        }
+        let special = [
+            0.0,
+            -0.0,
+            1.0,
+            -2.5,
+            1e300,
+            -1e-310,
+            f64::NAN,
+            f64::INFINITY,
+        ];
+        let mut n = 0;
+        for (i, &p) in special.iter().enumerate() {
+            for (j, &q) in special.iter().enumerate() {
+                let a = V([p, q, 0.1 * i as f64 - 0.3, 7e4 * (j as f64 + 1.0)]);
+                let b = V([q, p, 1e-3 * j as f64, -3e4 * i as f64]);
+                let (pv, pm) = ops::<V>(a, b);
+                let (yv, ym) = ops::<Y>(a, b);
+                // Bit for bit, except that a NaN is any NaN (neither Rust nor the
+                // processor fixes a NaN result's sign and payload; the kernel stops on
+                // any NaN).
+                let bits = |v: &V| v.0.map(|x| if x.is_nan() { u64::MAX } else { x.to_bits() });
+                for (u, w) in pv.iter().zip(&yv) {
+                    assert_eq!(bits(u), bits(w), "{a:?} {b:?}");
+                }
+                assert_eq!(pm, ym, "{a:?} {b:?}");
+                n += 1;
+            }
+        }
+        assert_eq!(n, 64);
+    }
 
     #[test]
     fn lanes_match_scalar_arithmetic() {

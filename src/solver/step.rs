@@ -33,7 +33,7 @@
 
 use super::lanes::{corners4, each, Lanes, Mask, LANES, V};
 use super::material::eos::{linear_in_e_lanes, EosConsts};
-use super::material::strength::{return_map_lanes, HardeningLaw, ReturnConstants, ReturnTrial};
+use super::material::strength::{return_map_in, HardeningLaw, ReturnConstants, ReturnTrial};
 use super::material::{EosKernel, MieGruneisen, StrengthModel};
 use super::mesh::{Layout, Node, Zone, Zone4};
 
@@ -806,13 +806,13 @@ struct Flow {
     rate_ratio: V,
 }
 
-/// The radial return of the `yielding` lanes ([`return_map_lanes`]): scales the trial
+/// The radial return of the `yielding` lanes ([`return_map_in`]): scales the trial
 /// stress back to the yield surface, advances εp and `εp^n` (by the lanes' series where
 /// one material fills them) and keeps the rate-dependent solution as the next warm
 /// start. Returns the lanes whose iteration did not converge. Called out of line
 /// ([`radial_return_lanes`]): inlined, it costs the elastic zones' path registers.
 #[inline(always)]
-fn radial_return(
+fn radial_return<W: Lanes>(
     mk: &[&ZoneMaterial; LANES],
     same: bool,
     yielding: Mask,
@@ -821,15 +821,15 @@ fn radial_return(
     j2: V,
     f: &mut Flow,
 ) -> Mask {
-    let zero = V::splat(0.0);
-    let seq = j2.sqrt();
+    let zero = W::splat(0.0);
+    let seq = W::from_v(j2).sqrt();
     let h = V::from_fn(|k| mk[k].hardening.stress(f.eps_p.0[k], f.eps_pow.0[k]));
-    let rl = return_map_lanes(
+    let rl = return_map_in::<W>(
         &each(|k| &mk[k].returns),
         same,
         yielding,
         ReturnTrial {
-            seq,
+            seq: seq.to_v(),
             h,
             g,
             dt,
@@ -837,19 +837,25 @@ fn radial_return(
             rate_ratio: f.rate_ratio,
         },
     );
-    let solved = rl.rate_ratio.gt(zero);
-    f.log_rate = V::select(solved, rl.log_rate, f.log_rate);
-    f.rate_ratio = V::select(solved, rl.rate_ratio, f.rate_ratio);
-    let dep = rl.dep;
+    let rate_ratio = W::from_v(rl.rate_ratio);
+    let solved = rate_ratio.gt(zero);
+    f.log_rate = W::select(solved, W::from_v(rl.log_rate), W::from_v(f.log_rate)).to_v();
+    f.rate_ratio = W::select(solved, rate_ratio, W::from_v(f.rate_ratio)).to_v();
+    let dep = W::from_v(rl.dep);
     let flowed = dep.gt(zero);
-    let back = ((seq - 3.0 * g * dep) / seq).max(zero);
-    f.sxx = V::select(flowed, f.sxx * back, f.sxx);
-    f.syy = V::select(flowed, f.syy * back, f.syy);
-    f.sxy = V::select(flowed, f.sxy * back, f.sxy);
+    let back = ((seq - W::from_v(g) * 3.0 * dep) / seq).max(zero);
+    let scaled = |s: V| {
+        let s = W::from_v(s);
+        W::select(flowed, s * back, s).to_v()
+    };
+    f.sxx = scaled(f.sxx);
+    f.syy = scaled(f.syy);
+    f.sxy = scaled(f.sxy);
+    let (flowed, dep) = (W::mask(flowed), dep.to_v());
     let (mut pow, direct) = if same {
         mk[0].hardening.advance_pow_lanes(f.eps_p, f.eps_pow, dep)
     } else {
-        (zero, [true; LANES])
+        (V::splat(0.0), [true; LANES])
     };
     for k in 0..LANES {
         if flowed[k] && direct[k] {
@@ -880,10 +886,10 @@ fn radial_return_lanes(
         // (checked just above).
         return unsafe { radial_return_avx2(mk, same, yielding, g, dt, j2, f) };
     }
-    radial_return(mk, same, yielding, g, dt, j2, f)
+    radial_return::<V>(mk, same, yielding, g, dt, j2, f)
 }
 
-/// [`radial_return`] compiled with AVX2 enabled.
+/// [`radial_return`] compiled with AVX2 enabled, in AVX instructions.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn radial_return_avx2(
@@ -895,7 +901,7 @@ fn radial_return_avx2(
     j2: V,
     f: &mut Flow,
 ) -> Mask {
-    radial_return(mk, same, yielding, g, dt, j2, f)
+    radial_return::<super::lanes::avx::Y>(mk, same, yielding, g, dt, j2, f)
 }
 
 /// Update one row of zones between node rows `top` and `bot` (positions at `n+1`,

@@ -23,7 +23,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::solver::lanes::{each, Mask, LANES, V};
+use crate::solver::lanes::{each, Lanes, Mask, LANES, V};
 
 /// Strength model of a material, chosen in the scene (`model = "..."`).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -600,43 +600,62 @@ pub struct ReturnLanes {
 ///   [`FINAL_STEP`] (Newton) or [`FINAL_HALLEY_STEP`] (Halley), finished then by a
 ///   third-order `e^−step`; the call iterates while any lane runs.
 #[inline(always)]
-#[allow(clippy::needless_range_loop)] // lanes are indexed alike across arrays
 pub fn return_map_lanes(
     rc: &[&ReturnConstants; LANES],
     same: bool,
     active: Mask,
     t: ReturnTrial,
 ) -> ReturnLanes {
-    let zero = V::splat(0.0);
-    let nan = V::splat(f64::NAN);
+    return_map_in::<V>(rc, same, active, t)
+}
+
+/// [`return_map_lanes`] in the lane arithmetic `W` (the AVX2 zone kernel's is
+/// [`crate::solver::lanes::avx::Y`]); every lane type gives the same bits. Scalars
+/// stand right of the lanes (`x * 2.0`): IEEE addition and multiplication commute.
+#[inline(always)]
+#[allow(clippy::needless_range_loop)] // lanes are indexed alike across arrays
+pub fn return_map_in<W: Lanes>(
+    rc: &[&ReturnConstants; LANES],
+    same: bool,
+    active: Mask,
+    t: ReturnTrial,
+) -> ReturnLanes {
+    let zero = W::splat(0.0);
+    let nan = W::splat(f64::NAN);
     let cv = |f: fn(&ReturnConstants) -> f64| {
         if same {
-            V::splat(f(rc[0]))
+            W::splat(f(rc[0]))
         } else {
-            V::from_fn(|k| f(rc[k]))
+            W::from_v(V::from_fn(|k| f(rc[k])))
         }
     };
     let kind: [RateKind; LANES] = each(|k| rc[if same { 0 } else { k }].kind);
-    let is = |want: RateKind| -> Mask { each(|k| kind[k] == want) };
-    let (seq, h, g, dt) = (t.seq, t.h, t.g, t.dt);
+    let is = |want: RateKind| W::from_mask(each(|k| kind[k] == want));
+    let (seq, h, g, dt) = (W::from_v(t.seq), W::from_v(t.h), W::from_v(t.g), t.dt);
     let lowest = cv(|c| c.lowest);
-    let (above_lowest, above_h, has_g) = (seq.gt(lowest), seq.gt(h), g.gt(zero));
-    let none = is(RateKind::NoStrength);
-    let act: Mask = each(|k| active[k] && !none[k] && above_lowest[k] && above_h[k] && has_g[k]);
-    let mut out = ReturnLanes {
-        dep: zero,
-        log_rate: nan,
-        rate_ratio: nan,
-        iterations: [0; LANES],
-        failed: [false; LANES],
+    let act = W::and(
+        W::and(W::from_mask(active), W::not(is(RateKind::NoStrength))),
+        W::and(W::and(seq.gt(lowest), seq.gt(h)), g.gt(zero)),
+    );
+    let mut out_dep = zero;
+    let mut out_log_rate = nan;
+    let mut out_rate_ratio = nan;
+    let mut iterations = [0u32; LANES];
+    let mut failed = W::from_mask([false; LANES]);
+    let finish = |dep: W, log_rate: W, rate_ratio: W, iterations, failed| ReturnLanes {
+        dep: dep.to_v(),
+        log_rate: log_rate.to_v(),
+        rate_ratio: rate_ratio.to_v(),
+        iterations,
+        failed: W::mask(failed),
     };
-    if !act.iter().any(|&a| a) {
-        return out;
+    if !W::any(act) {
+        return finish(out_dep, out_log_rate, out_rate_ratio, iterations, failed);
     }
-    let g3 = 3.0 * g;
+    let g3 = g * 3.0;
     let hi = (seq - h) / g3;
     let rate0 = cv(|c| c.rate0);
-    let scale = dt * rate0; // Δ = scale · e^ξ
+    let scale = rate0 * dt; // Δ = scale · e^ξ
     let (jc, cs2, csn) = (
         is(RateKind::JohnsonCook),
         is(RateKind::CowperSymondsSquare),
@@ -644,53 +663,60 @@ pub fn return_map_lanes(
     );
     // Johnson–Cook below the reference rate even at Δ = hi: R = 1, hi is the root.
     let slow = hi.le(scale);
-    let newton: Mask = each(|k| act[k] && ((jc[k] && !slow[k]) || csn[k]));
-    out.dep = V::select(act, hi, zero);
-    let square: Mask = each(|k| act[k] && cs2[k]);
-    if square.iter().any(|&c| c) {
+    let newton = W::and(act, W::or(W::and(jc, W::not(slow)), csn));
+    out_dep = W::select(act, hi, zero);
+    let square = W::and(act, cs2);
+    if W::any(square) {
         let a2 = g3 * dt * rate0;
         let rhs = seq - h;
-        let q = 2.0 * rhs / (h + (h * h + 4.0 * a2 * rhs).sqrt());
-        out.dep = V::select(square, (scale * q * q).min(hi), out.dep);
+        let q = rhs * 2.0 / (h + (h * h + a2 * 4.0 * rhs).sqrt());
+        out_dep = W::select(square, (scale * q * q).min(hi), out_dep);
     }
-    if !newton.iter().any(|&n| n) {
-        return out;
+    if !W::any(newton) {
+        return finish(out_dep, out_log_rate, out_rate_ratio, iterations, failed);
     }
     let (c_jc, inv_p) = (cv(|c| c.c_jc), cv(|c| c.inv_p));
-    let any_csn = each(|k| newton[k] && csn[k]).iter().any(|&c| c);
-    let tol = 1e-9 * seq;
+    let any_csn = W::any(W::and(newton, csn));
+    let tol = seq * 1e-9;
     // The iterate is (ξ, e^ξ); a warm start carries both, so no exp is needed to
     // begin. Johnson–Cook's root lies at ξ > 0 (R = 1 + Cξ only holds there).
-    let (wl, wr) = (t.log_rate, t.rate_ratio);
-    let warm: Mask = each(|k| wl.0[k].is_finite() && wr.0[k] > 0.0);
-    let to_zero: Mask = each(|k| jc[k] && wl.0[k] < 0.0);
+    let (wl, wr) = (W::from_v(t.log_rate), W::from_v(t.rate_ratio));
+    let warm = W::and(wl.is_finite(), wr.gt(zero));
+    let to_zero = W::and(jc, wl.lt(zero));
     let ratio_hi = hi / scale;
-    let mut xi = V::select(to_zero, zero, wl);
-    let mut ratio = V::select(warm, V::select(to_zero, V::splat(1.0), wr), ratio_hi);
+    // ξ = ln(ratio_hi) in the lanes `m` (the library's `ln`, lane by lane).
+    let ln_hi_in = |xi: W, m: W::M| {
+        let (m, rh) = (W::mask(m), ratio_hi.to_v());
+        let mut x = xi.to_v();
+        for k in 0..LANES {
+            if m[k] {
+                x.0[k] = rh.0[k].ln();
+            }
+        }
+        W::from_v(x)
+    };
+    let mut xi = W::select(to_zero, zero, wl);
+    let mut ratio = W::select(warm, W::select(to_zero, W::splat(1.0), wr), ratio_hi);
     let mut dep = scale * ratio;
     // Cold lanes start at the rate-independent increment, as do warm ones beyond it.
-    let beyond: Mask = each(|k| dep.0[k].is_nan() || dep.0[k] >= hi.0[k]);
-    for k in 0..LANES {
-        if newton[k] && (!warm[k] || beyond[k]) {
-            xi.0[k] = ratio_hi.0[k].ln();
-        }
-    }
-    ratio = V::select(beyond, ratio_hi, ratio);
-    dep = V::select(beyond, hi, dep);
+    let beyond = W::or(dep.is_nan(), hi.le(dep));
+    xi = ln_hi_in(xi, W::and(newton, W::or(W::not(warm), beyond)));
+    ratio = W::select(beyond, ratio_hi, ratio);
+    dep = W::select(beyond, hi, dep);
     let mut live = newton;
     for it in 1..=MAX_RETURN_ITERATIONS {
         // Residual f and its first two derivatives in ξ.
         let g3dep = g3 * dep;
-        let (r_jc, dr_jc) = (seq - g3dep - h * (1.0 + c_jc * xi), -g3dep - h * c_jc);
+        let (r_jc, dr_jc) = (seq - g3dep - h * (c_jc * xi + 1.0), -g3dep - h * c_jc);
         let (r, dr, d2r) = if any_csn {
             let q = (inv_p * xi).exp();
             let hq = h * q;
             let (r_cs, dr_cs) = (seq - g3dep - (h + hq), -g3dep - inv_p * hq);
             let d2r_cs = -g3dep - inv_p * inv_p * hq;
             (
-                V::select(jc, r_jc, r_cs),
-                V::select(jc, dr_jc, dr_cs),
-                V::select(jc, -g3dep, d2r_cs),
+                W::select(jc, r_jc, r_cs),
+                W::select(jc, dr_jc, dr_cs),
+                W::select(jc, -g3dep, d2r_cs),
             )
         } else {
             (r_jc, dr_jc, -g3dep)
@@ -698,57 +724,52 @@ pub fn return_map_lanes(
         let small = r.abs().le(tol);
         // Newton's step far from the root, Halley's near it.
         let newton_step = r / dr;
-        let near = newton_step.abs().lt(V::splat(HALLEY_NEAR));
-        let halley_step = 2.0 * r * dr / (2.0 * dr * dr - r * d2r);
-        let step = V::select(near, halley_step, newton_step);
+        let near = newton_step.abs().lt(W::splat(HALLEY_NEAR));
+        let halley_step = r * 2.0 * dr / (dr * 2.0 * dr - r * d2r);
+        let step = W::select(near, halley_step, newton_step);
         let xi_next = xi - step;
-        let last_n = newton_step.abs().lt(V::splat(FINAL_STEP));
-        let last_h = halley_step.abs().lt(V::splat(FINAL_HALLEY_STEP));
-        let last: Mask = each(|k| if near[k] { last_h[k] } else { last_n[k] });
+        let last_n = newton_step.abs().lt(W::splat(FINAL_STEP));
+        let last_h = halley_step.abs().lt(W::splat(FINAL_HALLEY_STEP));
+        let last = W::or(W::and(near, last_h), W::and(W::not(near), last_n));
         // After the last step the error is far below `tol` (quadratic or cubic
         // convergence); e^−step to third order is exact to rounding there.
-        let ratio_last = ratio * (1.0 - step * (1.0 - step * (0.5 - step * (1.0 / 6.0))));
+        let one = W::splat(1.0);
+        let ratio_last = ratio * (one - step * (one - step * (W::splat(0.5) - step * (1.0 / 6.0))));
         let dep_last = (scale * ratio_last).min(hi);
-        let done_small: Mask = each(|k| live[k] && small[k]);
-        let done_last: Mask = each(|k| live[k] && !small[k] && last[k]);
-        let pick = |at_small: V, at_last: V, old: V| {
-            V::select(done_small, at_small, V::select(done_last, at_last, old))
+        let done_small = W::and(live, small);
+        let done_last = W::and(W::and(live, W::not(small)), last);
+        let pick = |at_small: W, at_last: W, old: W| {
+            W::select(done_small, at_small, W::select(done_last, at_last, old))
         };
-        out.dep = pick(dep, dep_last, out.dep);
-        out.log_rate = pick(xi, xi_next, out.log_rate);
-        out.rate_ratio = pick(ratio, ratio_last, out.rate_ratio);
+        out_dep = pick(dep, dep_last, out_dep);
+        out_log_rate = pick(xi, xi_next, out_log_rate);
+        out_rate_ratio = pick(ratio, ratio_last, out_rate_ratio);
+        let done = W::or(done_small, done_last);
+        let done_k = W::mask(done);
         for k in 0..LANES {
-            if done_small[k] || done_last[k] {
-                out.iterations[k] = it;
+            if done_k[k] {
+                iterations[k] = it;
             }
         }
-        live = each(|k| live[k] && !done_small[k] && !done_last[k]);
-        if !live.iter().any(|&l| l) {
-            return out;
+        live = W::and(live, W::not(done));
+        if !W::any(live) {
+            return finish(out_dep, out_log_rate, out_rate_ratio, iterations, failed);
         }
         xi = xi_next;
         ratio = xi.exp();
         dep = scale * ratio;
-        let broke: Mask = each(|k| live[k] && dep.0[k].is_nan());
-        live = each(|k| live[k] && !broke[k]);
-        for k in 0..LANES {
-            out.failed[k] |= broke[k];
-        }
-        let beyond: Mask = each(|k| live[k] && dep.0[k] >= hi.0[k]);
-        if beyond.iter().any(|&b| b) {
-            for k in 0..LANES {
-                if beyond[k] {
-                    xi.0[k] = ratio_hi.0[k].ln();
-                }
-            }
-            ratio = V::select(beyond, ratio_hi, ratio);
-            dep = V::select(beyond, hi, dep);
+        let broke = W::and(live, dep.is_nan());
+        live = W::and(live, W::not(broke));
+        failed = W::or(failed, broke);
+        let beyond = W::and(live, hi.le(dep));
+        if W::any(beyond) {
+            xi = ln_hi_in(xi, beyond);
+            ratio = W::select(beyond, ratio_hi, ratio);
+            dep = W::select(beyond, hi, dep);
         }
     }
-    for k in 0..LANES {
-        out.failed[k] |= live[k];
-    }
-    out
+    failed = W::or(failed, live);
+    finish(out_dep, out_log_rate, out_rate_ratio, iterations, failed)
 }
 
 #[cfg(test)]
@@ -950,19 +971,33 @@ mod tests {
                 let seq = V([0.9e9, 0.8e9, 0.7e9, 0.5e9]);
                 let h = V([380e6, 270e6, 260e6, 300e6]);
                 let warm = WarmStart::at_ratio(warm_ratio);
-                let lanes = return_map_lanes(
-                    &each(|k| &rc[k]),
-                    false,
-                    active,
-                    ReturnTrial {
-                        seq,
-                        h,
-                        g: V::splat(g),
-                        dt,
-                        log_rate: V::splat(warm.log_rate),
-                        rate_ratio: V::splat(warm.rate_ratio),
-                    },
-                );
+                let trial = ReturnTrial {
+                    seq,
+                    h,
+                    g: V::splat(g),
+                    dt,
+                    log_rate: V::splat(warm.log_rate),
+                    rate_ratio: V::splat(warm.rate_ratio),
+                };
+                let lanes = return_map_lanes(&each(|k| &rc[k]), false, active, trial);
+                // The AVX lanes give the same bits.
+                #[cfg(target_arch = "x86_64")]
+                if std::arch::is_x86_feature_detected!("avx2") {
+                    let y = return_map_in::<crate::solver::lanes::avx::Y>(
+                        &each(|k| &rc[k]),
+                        false,
+                        active,
+                        trial,
+                    );
+                    let bits = |r: &ReturnLanes| {
+                        (
+                            [r.dep, r.log_rate, r.rate_ratio].map(|v| v.0.map(f64::to_bits)),
+                            r.iterations,
+                            r.failed,
+                        )
+                    };
+                    assert_eq!(bits(&y), bits(&lanes));
+                }
                 for k in 0..LANES {
                     let one = models[k]
                         .return_map_hardened(seq.0[k], h.0[k], g, dt, warm)

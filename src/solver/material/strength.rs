@@ -684,23 +684,34 @@ pub fn return_map_in<W: Lanes>(
     let warm = W::and(wl.is_finite(), wr.gt(zero));
     let to_zero = W::and(jc, wl.lt(zero));
     let ratio_hi = hi / scale;
-    // ξ = ln(ratio_hi) in the lanes `m` (the library's `ln`, lane by lane).
-    let ln_hi_in = |xi: W, m: W::M| {
-        let (m, rh) = (W::mask(m), ratio_hi.to_v());
+    // ξ = ln(ratio_hi) in the lanes `m` (the library's `ln`, lane by lane, each lane's
+    // computed once per call and kept in `cache`).
+    #[inline(always)]
+    fn ln_in<W: Lanes>(xi: W, m: W::M, of: W, cache: &mut [f64; LANES]) -> W {
+        let (m, of) = (W::mask(m), of.to_v());
         let mut x = xi.to_v();
         for k in 0..LANES {
             if m[k] {
-                x.0[k] = rh.0[k].ln();
+                if cache[k].is_nan() {
+                    cache[k] = of.0[k].ln();
+                }
+                x.0[k] = cache[k];
             }
         }
         W::from_v(x)
-    };
+    }
+    let mut ln_hi = [f64::NAN; LANES];
     let mut xi = W::select(to_zero, zero, wl);
     let mut ratio = W::select(warm, W::select(to_zero, W::splat(1.0), wr), ratio_hi);
     let mut dep = scale * ratio;
     // Cold lanes start at the rate-independent increment, as do warm ones beyond it.
     let beyond = W::or(dep.is_nan(), hi.le(dep));
-    xi = ln_hi_in(xi, W::and(newton, W::or(W::not(warm), beyond)));
+    xi = ln_in(
+        xi,
+        W::and(newton, W::or(W::not(warm), beyond)),
+        ratio_hi,
+        &mut ln_hi,
+    );
     ratio = W::select(beyond, ratio_hi, ratio);
     dep = W::select(beyond, hi, dep);
     let mut live = newton;
@@ -763,7 +774,7 @@ pub fn return_map_in<W: Lanes>(
         failed = W::or(failed, broke);
         let beyond = W::and(live, hi.le(dep));
         if W::any(beyond) {
-            xi = ln_hi_in(xi, beyond);
+            xi = ln_in(xi, beyond, ratio_hi, &mut ln_hi);
             ratio = W::select(beyond, ratio_hi, ratio);
             dep = W::select(beyond, hi, dep);
         }

@@ -1,11 +1,19 @@
 //! A fixed-width bundle of `f64` lanes for the zone kernel: the kernel updates
-//! [`LANES`] zones at once with element-wise arithmetic, which the compiler turns into
-//! packed SIMD instructions. Updating several independent zones in one instruction
-//! stream is what lets their long-latency divisions and square roots overlap. There are
-//! no intrinsics: the code is portable, and each lane is exactly the scalar IEEE
-//! arithmetic, so a zone's result does not depend on which zones share its call.
+//! [`LANES`] zones at once with element-wise arithmetic. Updating several independent
+//! zones in one instruction stream is what lets their long-latency divisions and square
+//! roots overlap. Each lane is exactly the scalar IEEE arithmetic, so a zone's result
+//! does not depend on which zones share its call.
 //!
-//! Branch-free selects replace the scalar kernel's `if`s; comparisons give a [`Mask`].
+//! The kernel is written once over the [`Lanes`] trait, which two types implement:
+//! [`V`], a portable `[f64; 4]` whose element-wise loops the compiler may vectorize, and
+//! on x86-64 [`avx::Y`], one AVX register operated on by explicit instructions
+//! (`std::arch`). The compiler's vectorizer split parts of the kernel into scalar and
+//! two-lane pieces and kept flags as bytes; `Y` keeps every value and flag in a
+//! register, which cut the instructions per zone-step by a third. `Y` is used only by
+//! the AVX2 build of the kernel, chosen at run time; both give the same bits (tested).
+//!
+//! Branch-free selects replace the scalar kernel's `if`s; comparisons give flags
+//! ([`Mask`] for `V`).
 
 use std::ops::{Add, Div, Mul, Neg, Sub};
 

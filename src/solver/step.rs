@@ -208,9 +208,10 @@ impl Health {
         each(|k| am_ok[k] && an_ok[k] && eos_ok[k] && untangled[k] && finite.iter().all(|f| f[k]))
     }
 
-    /// Whether every lane is fine ([`Health::lanes_fine`]).
+    /// Whether every lane is fine: positive areas, η within the EOS range, not tangled,
+    /// a finite state.
     #[inline(always)]
-    fn fine(&self) -> bool {
+    pub fn fine(&self) -> bool {
         self.lanes_fine().iter().all(|&b| b)
     }
 
@@ -908,10 +909,12 @@ fn radial_return_avx2(
 /// velocities at `n+½`), [`LANES`] zones per call of [`update_zones`]. Returns the
 /// largest signal rate of the row, or the column and reason of the first failing zone.
 ///
-/// On x86-64 processors with AVX2 the same code runs compiled for 256-bit vectors
-/// (one register holds the four lanes). Rust never contracts `a·b + c` into a fused
-/// multiply-add on its own, and division and square root are correctly rounded, so both
-/// builds give bit-identical results.
+/// On x86-64 processors with AVX2 the same kernel runs in AVX instructions (the lane
+/// type [`super::lanes::avx::Y`], the [`Kernel`] `Avx2`: corners gathered by 4×4
+/// transposes, the checks as packed compares). Rust never contracts `a·b + c` into a
+/// fused multiply-add on its own, the AVX instructions are the same IEEE operations
+/// lane by lane, and division and square root are correctly rounded, so both builds
+/// give bit-identical results (tested).
 pub fn update_row(
     row: &mut [Zone4],
     top: &[Node],

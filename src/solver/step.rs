@@ -187,17 +187,25 @@ pub struct Health {
     sxy: V,
 }
 
+/// The outcome of each of [`Health`]'s checks, per lane.
+struct Checks {
+    /// Positive mid-step area.
+    am_ok: Mask,
+    /// Positive new area.
+    an_ok: Mask,
+    /// η within the EOS range.
+    eos_ok: Mask,
+    /// At most one re-entrant corner.
+    untangled: Mask,
+    /// A finite state.
+    finite: Mask,
+}
+
 impl Health {
-    /// Per lane: positive areas, η within the EOS range, not tangled, finite state.
+    /// Each check, per lane.
     #[inline(always)]
-    fn lanes_fine(&self) -> Mask {
+    fn checks(&self) -> Checks {
         let zero = V::splat(0.0);
-        let (am_ok, an_ok, eos_ok) = (
-            self.am.gt(zero),
-            self.an.gt(zero),
-            self.eta.lt(self.eta_max),
-        );
-        let untangled = self.reentrant.lt(V::splat(1.5));
         let finite = [
             self.e.finite(),
             self.p.finite(),
@@ -205,14 +213,21 @@ impl Health {
             self.syy.finite(),
             self.sxy.finite(),
         ];
-        each(|k| am_ok[k] && an_ok[k] && eos_ok[k] && untangled[k] && finite.iter().all(|f| f[k]))
+        Checks {
+            am_ok: self.am.gt(zero),
+            an_ok: self.an.gt(zero),
+            eos_ok: self.eta.lt(self.eta_max),
+            untangled: self.reentrant.lt(V::splat(1.5)),
+            finite: each(|k| finite.iter().all(|f| f[k])),
+        }
     }
 
     /// Whether every lane is fine: positive areas, η within the EOS range, not tangled,
     /// a finite state.
     #[inline(always)]
     pub fn fine(&self) -> bool {
-        self.lanes_fine().iter().all(|&b| b)
+        let c = self.checks();
+        (0..LANES).all(|k| c.am_ok[k] && c.an_ok[k] && c.eos_ok[k] && c.untangled[k] && c.finite[k])
     }
 
     /// [`Health::fine`] by packed compares and one mask test (`x·0 = 0` exactly when `x`
@@ -741,24 +756,14 @@ fn zone_kernel<W: Lanes>(
     };
     let fine = !not_converged.iter().any(|&b| b) && fine(&health);
     for k in 0..if fine { 0 } else { n } {
-        let h = &health;
-        let zero = V::splat(0.0);
-        let (am_ok, an_ok, eos_ok) = (h.am.gt(zero), h.an.gt(zero), h.eta.lt(h.eta_max));
-        let tangle = h.reentrant.gt(V::splat(1.5));
-        let finite = [
-            h.e.finite(),
-            h.p.finite(),
-            h.sxx.finite(),
-            h.syy.finite(),
-            h.sxy.finite(),
-        ];
-        let reason = if !am_ok[k] {
+        let (h, c) = (&health, health.checks());
+        let reason = if !c.am_ok[k] {
             Some(if h.am.0[k].is_finite() {
                 ZoneFailure::Inverted
             } else {
                 ZoneFailure::NotFinite
             })
-        } else if !an_ok[k] || tangle[k] {
+        } else if !c.an_ok[k] || !c.untangled[k] {
             Some(if h.an.0[k].is_finite() {
                 ZoneFailure::Inverted
             } else {
@@ -766,9 +771,9 @@ fn zone_kernel<W: Lanes>(
             })
         } else if not_converged[k] {
             Some(ZoneFailure::NotConverged)
-        } else if !eos_ok[k] {
+        } else if !c.eos_ok[k] {
             Some(ZoneFailure::EosRange)
-        } else if !finite.iter().all(|f| f[k]) {
+        } else if !c.finite[k] {
             Some(ZoneFailure::NotFinite)
         } else {
             None

@@ -1539,6 +1539,16 @@ mod tests {
                 };
                 let mut row = vec![node; l.ncols()];
                 node_row(&l, zones, 0, r, &mut row, s);
+                // The portable build (what runs without AVX2) gives the same bits.
+                let mut portable = vec![node; l.ncols()];
+                node_row_with::<false>(&l, zones, 0, r, &mut portable, s);
+                for (i, (n, p)) in row.iter().zip(&portable).enumerate() {
+                    assert_eq!(
+                        [n.x, n.y, n.vx, n.vy, n.vcx, n.vcy].map(f64::to_bits),
+                        [p.x, p.y, p.vx, p.vy, p.vcx, p.vcy].map(f64::to_bits),
+                        "row {r} column {i}"
+                    );
+                }
                 for (i, n) in row.iter().enumerate() {
                     let mut want = node;
                     let (fx, fy) = gather(&l, zones, 0, r, i);

@@ -934,10 +934,10 @@ pub fn update_row(
         // (checked just above).
         return unsafe { update_row_avx2(row, top, bot, dt, mats, ph) };
     }
-    update_row_lanes(row, top, bot, dt, mats, ph)
+    update_row_with(row, top, bot, dt, mats, ph, Portable)
 }
 
-/// [`update_row_lanes`] compiled with AVX2 enabled.
+/// [`update_row`] with the AVX2 [`Kernel`], compiled with AVX2 enabled.
 #[cfg(target_arch = "x86_64")]
 #[target_feature(enable = "avx2")]
 fn update_row_avx2(
@@ -949,18 +949,6 @@ fn update_row_avx2(
     ph: &Physics,
 ) -> Result<f64, (usize, ZoneFailure)> {
     update_row_with(row, top, bot, dt, mats, ph, Avx2(()))
-}
-
-#[inline(always)]
-fn update_row_lanes(
-    row: &mut [Zone4],
-    top: &[Node],
-    bot: &[Node],
-    dt: f64,
-    mats: &[ZoneMaterial],
-    ph: &Physics,
-) -> Result<f64, (usize, ZoneFailure)> {
-    update_row_with(row, top, bot, dt, mats, ph, Portable)
 }
 
 /// [`update_row`] with the kernel `kern`.
@@ -1364,7 +1352,7 @@ mod tests {
         let mut row = Zones::new(nx, 1);
         row.update(|_, _, z| *z = z0);
         let mut a = row.clone();
-        let ra = update_row_lanes(a.blocks_mut(), &top, &bot, 1e-8, &[m], &PH).unwrap();
+        let ra = update_row_with(a.blocks_mut(), &top, &bot, 1e-8, &[m], &PH, Portable).unwrap();
         assert!(
             (0..nx).any(|i| a.get(0, i).eps_p > 0.0),
             "the test must exercise plasticity"

@@ -417,10 +417,7 @@ impl Corners {
     #[target_feature(enable = "avx2")]
     #[inline]
     fn of_full_avx2(top: &[Node; LANES + 1], bot: &[Node; LANES + 1]) -> Corners {
-        use std::arch::x86_64::{
-            __m256d, _mm256_load_pd, _mm256_permute2f128_pd, _mm256_storeu_pd, _mm256_unpackhi_pd,
-            _mm256_unpacklo_pd,
-        };
+        use std::arch::x86_64::{__m256d, _mm256_load_pd, _mm256_storeu_pd};
         const _: () = assert!(std::mem::align_of::<Node>() >= 32 && LANES == 4);
         #[target_feature(enable = "avx2")]
         #[inline]
@@ -437,40 +434,31 @@ impl Corners {
             unsafe { _mm256_storeu_pd(v.0.as_mut_ptr(), m) };
             v
         }
-        // (x, y, vx, vy) of nodes a, b, c, d, each as one vector over the four nodes.
-        #[target_feature(enable = "avx2")]
-        #[inline]
-        fn transpose(a: __m256d, b: __m256d, c: __m256d, d: __m256d) -> [V; 4] {
-            let t0 = _mm256_unpacklo_pd(a, b); // x_a x_b vx_a vx_b
-            let t1 = _mm256_unpackhi_pd(a, b); // y_a y_b vy_a vy_b
-            let t2 = _mm256_unpacklo_pd(c, d);
-            let t3 = _mm256_unpackhi_pd(c, d);
-            [
-                lane(_mm256_permute2f128_pd::<0x20>(t0, t2)),
-                lane(_mm256_permute2f128_pd::<0x20>(t1, t3)),
-                lane(_mm256_permute2f128_pd::<0x31>(t0, t2)),
-                lane(_mm256_permute2f128_pd::<0x31>(t1, t3)),
-            ]
-        }
-        let t: [__m256d; LANES + 1] = [
+        // Spelled out: `array::map` here made the kernel 10 % more instructions.
+        let t = [
             load(&top[0]),
             load(&top[1]),
             load(&top[2]),
             load(&top[3]),
             load(&top[4]),
         ];
-        let b: [__m256d; LANES + 1] = [
+        let b = [
             load(&bot[0]),
             load(&bot[1]),
             load(&bot[2]),
             load(&bot[3]),
             load(&bot[4]),
         ];
-        // Corner 0 = top nodes i0.., 1 = top i0+1.., 2 = bottom i0+1.., 3 = bottom i0...
-        let c0 = transpose(t[0], t[1], t[2], t[3]);
-        let c1 = transpose(t[1], t[2], t[3], t[4]);
-        let c2 = transpose(b[1], b[2], b[3], b[4]);
-        let c3 = transpose(b[0], b[1], b[2], b[3]);
+        // (x, y, vx, vy) of four nodes, each as one vector over the nodes. Corner 0 =
+        // top nodes i0.., 1 = top i0+1.., 2 = bottom i0+1.., 3 = bottom i0...
+        let lanes = |r: [__m256d; 4]| {
+            let [x, y, vx, vy] = transpose4_avx2(r);
+            [lane(x), lane(y), lane(vx), lane(vy)]
+        };
+        let c0 = lanes([t[0], t[1], t[2], t[3]]);
+        let c1 = lanes([t[1], t[2], t[3], t[4]]);
+        let c2 = lanes([b[1], b[2], b[3], b[4]]);
+        let c3 = lanes([b[0], b[1], b[2], b[3]]);
         Corners {
             x: [c0[0], c1[0], c2[0], c3[0]],
             y: [c0[1], c1[1], c2[1], c3[1]],
@@ -1153,6 +1141,25 @@ fn node_interior<const BELOW: bool, const ABOVE: bool, const AVX2: bool>(
     }
 }
 
+/// The 4×4 transpose of four rows of four `f64`: element `j` of row `k` becomes element
+/// `k` of row `j` (four nodes' leading fields into one vector per field, and back).
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+#[inline]
+fn transpose4_avx2(r: [std::arch::x86_64::__m256d; 4]) -> [std::arch::x86_64::__m256d; 4] {
+    use std::arch::x86_64::{_mm256_permute2f128_pd, _mm256_unpackhi_pd, _mm256_unpacklo_pd};
+    let t0 = _mm256_unpacklo_pd(r[0], r[1]); // r0[0] r1[0] r0[2] r1[2]
+    let t1 = _mm256_unpackhi_pd(r[0], r[1]); // r0[1] r1[1] r0[3] r1[3]
+    let t2 = _mm256_unpacklo_pd(r[2], r[3]);
+    let t3 = _mm256_unpackhi_pd(r[2], r[3]);
+    [
+        _mm256_permute2f128_pd::<0x20>(t0, t2),
+        _mm256_permute2f128_pd::<0x20>(t1, t3),
+        _mm256_permute2f128_pd::<0x31>(t0, t2),
+        _mm256_permute2f128_pd::<0x31>(t1, t3),
+    ]
+}
+
 /// Four interior nodes `4j .. 4j + 4` of a row at once ([`node_interior`]), with AVX2:
 /// the nodes' `(x, y, vx, vy)` and `(vcx, vcy, mass, 1/mass)` halves transposed into
 /// lanes, the corner forces read as vectors (zone `i − 1` by a lane rotation), the
@@ -1169,8 +1176,7 @@ fn node_block_avx2<const BELOW: bool, const ABOVE: bool>(
 ) {
     use std::arch::x86_64::{
         __m256d, _mm256_add_pd, _mm256_blend_pd, _mm256_load_pd, _mm256_loadu_pd, _mm256_mul_pd,
-        _mm256_permute2f128_pd, _mm256_permute4x64_pd, _mm256_set1_pd, _mm256_setzero_pd,
-        _mm256_store_pd, _mm256_unpackhi_pd, _mm256_unpacklo_pd,
+        _mm256_permute4x64_pd, _mm256_set1_pd, _mm256_setzero_pd, _mm256_store_pd,
     };
     #[target_feature(enable = "avx2")]
     #[inline]
@@ -1188,20 +1194,6 @@ fn node_block_avx2<const BELOW: bool, const ABOVE: bool>(
             _mm256_permute4x64_pd::<0b10_01_00_11>(ld(p)),
         )
     }
-    #[target_feature(enable = "avx2")]
-    #[inline]
-    fn transpose(r: [__m256d; 4]) -> [__m256d; 4] {
-        let t0 = _mm256_unpacklo_pd(r[0], r[1]);
-        let t1 = _mm256_unpackhi_pd(r[0], r[1]);
-        let t2 = _mm256_unpacklo_pd(r[2], r[3]);
-        let t3 = _mm256_unpackhi_pd(r[2], r[3]);
-        [
-            _mm256_permute2f128_pd::<0x20>(t0, t2),
-            _mm256_permute2f128_pd::<0x20>(t1, t3),
-            _mm256_permute2f128_pd::<0x31>(t0, t2),
-            _mm256_permute2f128_pd::<0x31>(t1, t3),
-        ]
-    }
     const _: () = assert!(std::mem::size_of::<Node>() == 64 && LANES == 4);
     let zero = _mm256_setzero_pd();
     let (mut fx, mut fy) = (zero, zero);
@@ -1218,8 +1210,8 @@ fn node_block_avx2<const BELOW: bool, const ABOVE: bool>(
     // through a pointer to the whole array.
     let (lo, hi) = unsafe {
         (
-            transpose([0, 1, 2, 3].map(|k| _mm256_load_pd(base.add(8 * k)))),
-            transpose([0, 1, 2, 3].map(|k| _mm256_load_pd(base.add(8 * k + 4)))),
+            transpose4_avx2([0, 1, 2, 3].map(|k| _mm256_load_pd(base.add(8 * k)))),
+            transpose4_avx2([0, 1, 2, 3].map(|k| _mm256_load_pd(base.add(8 * k + 4)))),
         )
     };
     let [x, y, vx, vy] = lo;
@@ -1236,8 +1228,8 @@ fn node_block_avx2<const BELOW: bool, const ABOVE: bool>(
     let vy = _mm256_add_pd(vy, _mm256_mul_pd(ay, dtn));
     let x = _mm256_add_pd(x, _mm256_mul_pd(vx, next));
     let y = _mm256_add_pd(y, _mm256_mul_pd(vy, next));
-    let lo = transpose([x, y, vx, vy]);
-    let hi = transpose([vcx, vcy, mass, inv_mass]);
+    let lo = transpose4_avx2([x, y, vx, vy]);
+    let hi = transpose4_avx2([vcx, vcy, mass, inv_mass]);
     for k in 0..LANES {
         // SAFETY: as for the loads.
         unsafe {

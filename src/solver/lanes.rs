@@ -295,11 +295,6 @@ impl Lanes for V {
             f64::from_bits(t.0[k].to_bits().wrapping_add(1023) << 52)
         }))
     }
-
-    #[inline(always)]
-    fn exp(self) -> V {
-        V::exp(self)
-    }
 }
 
 /// [`Lanes`] in one AVX register.
@@ -348,13 +343,6 @@ pub mod avx {
                 #[inline(always)]
                 fn $f(self, o: f64) -> Y {
                     self.$f(Y::splat(o))
-                }
-            }
-            impl $tr<Y> for f64 {
-                type Output = Y;
-                #[inline(always)]
-                fn $f(self, o: Y) -> Y {
-                    Y::splat(self).$f(o)
                 }
             }
         };

@@ -19,10 +19,12 @@ use super::mesh::{Layout, Node, Zone4};
 use super::step::{advance_node, gather, Steps};
 
 /// Update the two interface node rows; returns the kinetic energy dissipated in node
-/// collisions during this step (J per unit depth).
+/// collisions during this step (J per unit depth). `zones` begins at zone row `zrow0`
+/// and holds the two rows on either side of the interface.
 pub fn interface_rows(
     l: &Layout,
     zones: &[Zone4],
+    zrow0: usize,
     flyer_row: &mut [Node],
     target_row: &mut [Node],
     bonded: &mut [bool],
@@ -34,8 +36,8 @@ pub fn interface_rows(
     let dtn = 0.5 * (s.prev + s.next);
     for i in 0..l.ncols() {
         let fix_x = !l.periodic && (i == 0 || i == l.nx);
-        let (ffx, ffy) = gather(l, zones, 0, rf, i);
-        let (ftx, fty) = gather(l, zones, 0, rt, i);
+        let (ffx, ffy) = gather(l, zones, zrow0, rf, i);
+        let (ftx, fty) = gather(l, zones, zrow0, rt, i);
         let nf = &mut flyer_row[i];
         let nt = &mut target_row[i];
         if bonded[i] {

@@ -6,21 +6,27 @@
 //! [`super::mesh`]); unit `u` lies between zone rows `u − 1` and `u`. Its update needs
 //! the step-`n` forces of those two zone rows, and zone row `jz` needs units `jz` and
 //! `jz + 1` advanced. So within a block of zone rows `[z0, z1)` the sweep is: for each
-//! `jz`, advance unit `jz + 1`, then update zone row `jz`. The first unit of every
-//! block reads the zone row above the block, so all block-start units are advanced
-//! first, in a short parallel phase of their own; the interface unit is always a block
-//! start, so its bonding logic (which carries state across the row) runs there. A node
-//! row is read by the zone update right after it is written, while it is still in
-//! cache. Blocks are small (about eight per thread) and taken one at a time, so the
-//! threads finish a step together.
+//! `jz`, advance unit `jz + 1`, then update zone row `jz`. A node row is read by the
+//! zone update right after it is written, while it is still in cache.
+//!
+//! The unit at a block's start is shared with the block above, which needs it for its
+//! last zone row: whichever of the two blocks comes to it first claims it (an atomic
+//! flag) and advances it, and the other waits until it is done. Either way it is
+//! advanced from step-`n` forces, because neither zone row beside it is updated before
+//! it is done. The interface unit is always a block start, so its bonding logic (which
+//! carries state across the row) runs in one piece. Blocks are small (about eight per
+//! thread) and taken one at a time, so the threads finish a step together, and a step
+//! is one parallel region.
 //!
 //! Every node and zone gets exactly the inputs and operations of the two-pass update,
 //! so results do not depend on the block partition or the number of threads.
 
+use std::cell::UnsafeCell;
+use std::sync::atomic::{AtomicU8, Ordering};
+
 use rayon::prelude::*;
 
 use super::boundary;
-use super::lanes::LANES;
 use super::mesh::{Layout, Mesh, Node, Zone4};
 use super::step::{self, Physics, Steps, ZoneFailure, ZoneMaterial};
 
@@ -53,14 +59,117 @@ pub fn block_starts(l: &Layout, threads: usize) -> Vec<usize> {
     starts
 }
 
-/// A block-start unit's rows during the first phase of a sweep.
-struct StartUnit<'a> {
+/// The zone blocks of a sweep, shared by the threads. Each zone row is written by its
+/// own block only, through [`ZoneRows::row_mut`], after every unit that reads it (the
+/// units beside it) is advanced; the units read their two zone rows through
+/// [`ZoneRows::unit`] before that.
+struct ZoneRows {
+    base: *mut Zone4,
+    /// Blocks per row and zone rows.
+    nb: usize,
+    nz: usize,
+}
+
+// SAFETY: the pointer is to the mesh's zone blocks, borrowed mutably for the sweep;
+// the access rule above keeps the threads' reads and writes apart.
+unsafe impl Sync for ZoneRows {}
+
+impl ZoneRows {
+    /// The zone rows beside unit `u` (`u − 1` and `u`, those that exist) and the first
+    /// one's index.
+    ///
+    /// # Safety
+    /// Neither row may be being written (see the type's access rule).
+    unsafe fn unit(&self, u: usize) -> (&[Zone4], usize) {
+        let lo = u.saturating_sub(1);
+        let hi = (u + 1).min(self.nz);
+        // SAFETY: rows `lo .. hi` lie in the blocks; nothing writes them meanwhile
+        // (the caller's contract).
+        let rows =
+            unsafe { std::slice::from_raw_parts(self.base.add(lo * self.nb), (hi - lo) * self.nb) };
+        (rows, lo)
+    }
+
+    /// Zone row `jz`, to update.
+    ///
+    /// # Safety
+    /// Only `jz`'s block may call this, after the units `jz` and `jz + 1` are advanced.
+    #[allow(clippy::mut_from_ref)]
+    unsafe fn row_mut(&self, jz: usize) -> &mut [Zone4] {
+        // SAFETY: the row lies in the blocks, and nothing else touches it until the
+        // sweep ends (the caller's contract).
+        unsafe { std::slice::from_raw_parts_mut(self.base.add(jz * self.nb), self.nb) }
+    }
+}
+
+/// Claim states of a shared unit.
+const FREE: u8 = 0;
+const BUSY: u8 = 1;
+const DONE: u8 = 2;
+
+/// The unit at a block's start, advanced by whichever of the two blocks beside it
+/// comes first (see the module docs).
+struct SharedUnit {
+    /// The unit.
+    u: usize,
     /// Its node rows (two for the interface).
-    rows: &'a mut [Node],
-    /// First node row.
-    row: usize,
+    nodes: *mut Node,
+    len: usize,
     /// The interface's bonding state (the interface unit only).
-    bonded: Option<&'a mut Vec<bool>>,
+    bonded: Option<(*mut bool, usize)>,
+    /// `FREE`, `BUSY` (claimed, being advanced) or `DONE`.
+    state: AtomicU8,
+    /// Kinetic energy dissipated at the interface (written by the claimer).
+    lost: UnsafeCell<f64>,
+}
+
+// SAFETY: the rows and the bonding state are touched only by the thread that claimed
+// the unit until it is `DONE` (release), and only read after (acquire).
+unsafe impl Sync for SharedUnit {}
+
+impl SharedUnit {
+    /// Advance the unit unless the other block has (waiting while it does); its rows.
+    fn ensure(&self, l: &Layout, zones: &ZoneRows, s: Steps) -> &[Node] {
+        if self
+            .state
+            .compare_exchange(FREE, BUSY, Ordering::Acquire, Ordering::Acquire)
+            .is_ok()
+        {
+            // SAFETY: the claim gives this thread the only access to the rows and the
+            // bonding state until `DONE`; the zone rows beside the unit are not
+            // written before it is `DONE` (both blocks wait for it).
+            let lost = unsafe {
+                let rows = std::slice::from_raw_parts_mut(self.nodes, self.len);
+                let (zr, zrow0) = zones.unit(self.u);
+                match self.bonded {
+                    Some((b, n)) => {
+                        let (flyer, target) = rows.split_at_mut(l.ncols());
+                        let bonded = std::slice::from_raw_parts_mut(b, n);
+                        boundary::interface_rows(l, zr, zrow0, flyer, target, bonded, s)
+                    }
+                    None => {
+                        step::node_row(l, zr, zrow0, unit_rows(l, self.u).0, rows, s);
+                        0.0
+                    }
+                }
+            };
+            // SAFETY: only the claimer writes it, before `DONE`.
+            unsafe { *self.lost.get() = lost };
+            self.state.store(DONE, Ordering::Release);
+        } else {
+            let mut spins = 0u32;
+            while self.state.load(Ordering::Acquire) != DONE {
+                if spins < 1 << 12 {
+                    std::hint::spin_loop();
+                    spins += 1;
+                } else {
+                    std::thread::yield_now();
+                }
+            }
+        }
+        // SAFETY: `DONE`: nothing writes the rows for the rest of the sweep.
+        unsafe { std::slice::from_raw_parts(self.nodes, self.len) }
+    }
 }
 
 /// A block's share of the mesh during a sweep.
@@ -68,78 +177,71 @@ struct Block<'a> {
     /// Zone rows `[z0, z1)`.
     z0: usize,
     z1: usize,
-    /// Whether the block ends at the last zone row (then it owns the free-surface unit).
-    last: bool,
-    /// Node rows of unit `z0` (already advanced).
-    top: &'a [Node],
-    /// First node row of `top`.
-    top_row: usize,
-    /// Node rows of units `z0 + 1 ..` up to unit `z1` excluded (included when `last`).
+    /// Node rows of units `z0 + 1 ..` up to unit `z1` excluded (included when the
+    /// block ends at the last zone row and so owns the free-surface unit).
     mid: &'a mut [Node],
     /// First node row of `mid`.
     mid_row: usize,
-    /// Node rows of unit `z1` (already advanced), unless `last`.
-    bottom: &'a [Node],
-    /// First node row of `bottom`.
-    bottom_row: usize,
-    /// Zone rows `[z0, z1)` (blocks of four).
-    zones: &'a mut [Zone4],
 }
 
 impl Block<'_> {
-    /// Advance the block's own units and update its zone rows (or only the units).
+    /// Advance the block's units and update its zone rows (or only the units); `top`
+    /// is unit `z0`, `bottom` unit `z1` (none after the last block).
+    #[allow(clippy::too_many_arguments)]
     fn sweep(
         &mut self,
         l: &Layout,
+        zr: &ZoneRows,
+        top: &SharedUnit,
+        bottom: Option<&SharedUnit>,
         s: Steps,
         zones_too: bool,
         mats: &[ZoneMaterial],
         ph: &Physics,
     ) -> Result<f64, (usize, usize, ZoneFailure)> {
-        let (nb, ncols) = (l.nx.div_ceil(LANES), l.ncols());
-        let Block {
-            z0,
-            z1,
-            last,
-            top,
-            top_row,
-            mid,
-            mid_row,
-            bottom,
-            bottom_row,
-            zones,
-        } = self;
-        let (z0, z1, last) = (*z0, *z1, *last);
+        let ncols = l.ncols();
+        let (z0, z1, mid_row) = (self.z0, self.z1, self.mid_row);
+        let top_rows = top.ensure(l, zr, s);
+        let top_row = unit_rows(l, z0).0;
+        let mut bottom_rows: Option<(&[Node], usize)> = None;
         let mut rmax = 0.0f64;
         for jz in z0..z1 {
             let u = jz + 1;
-            if u < z1 || last {
-                let (r, _) = unit_rows(l, u);
-                let k = r - *mid_row;
-                step::node_row(l, zones, z0, r, &mut mid[k * ncols..(k + 1) * ncols], s);
+            match bottom {
+                Some(b) if u == z1 => bottom_rows = Some((b.ensure(l, zr, s), unit_rows(l, u).0)),
+                _ => {
+                    let (r, _) = unit_rows(l, u);
+                    let k = r - mid_row;
+                    // SAFETY: zone rows `jz` and `jz + 1` are this block's and not
+                    // updated yet; only their own units read them (not concurrently
+                    // with a write).
+                    let (zs, zrow0) = unsafe { zr.unit(u) };
+                    step::node_row(
+                        l,
+                        zs,
+                        zrow0,
+                        r,
+                        &mut self.mid[k * ncols..(k + 1) * ncols],
+                        s,
+                    );
+                }
             }
             if zones_too {
+                let mid: &[Node] = self.mid;
                 let row = |r: usize| -> &[Node] {
-                    let (piece, r0): (&[Node], usize) = if !last && r >= *bottom_row {
-                        (bottom, *bottom_row)
-                    } else if r >= *mid_row {
-                        (mid, *mid_row)
-                    } else {
-                        (top, *top_row)
+                    let (piece, r0): (&[Node], usize) = match bottom_rows {
+                        Some((b, r0)) if r >= r0 => (b, r0),
+                        _ if r >= mid_row => (mid, mid_row),
+                        _ => (top_rows, top_row),
                     };
                     &piece[(r - r0) * ncols..(r - r0 + 1) * ncols]
                 };
                 let tr = l.top_row(jz);
-                let k = (jz - z0) * nb;
-                let rate = step::update_row(
-                    &mut zones[k..k + nb],
-                    row(tr),
-                    row(tr + 1),
-                    s.next,
-                    mats,
-                    ph,
-                )
-                .map_err(|(i, f)| (i, jz, f))?;
+                // SAFETY: zone row `jz` is this block's, and units `jz` and `jz + 1`
+                // (the only others to read it) are advanced.
+                let zones = unsafe { zr.row_mut(jz) };
+                let rate = step::update_row(zones, row(tr), row(tr + 1), s.next, mats, ph)
+                    .map_err(|(i, f)| (i, jz, f))?;
                 rmax = rmax.max(rate);
             }
         }
@@ -160,26 +262,38 @@ pub fn sweep(
     ph: &Physics,
 ) -> Result<(f64, f64), (usize, usize, ZoneFailure)> {
     let l = mesh.layout;
-    let (nb, ncols, nz) = (l.nx.div_ceil(LANES), l.ncols(), l.nzrows());
+    let (ncols, nz) = (l.ncols(), l.nzrows());
     let Mesh {
         nodes,
         zones,
         bonded,
         ..
     } = mesh;
+    let zr = ZoneRows {
+        nb: zones.blocks_per_row(),
+        nz,
+        base: zones.blocks_mut().as_mut_ptr(),
+    };
 
-    // Split the nodes into the block-start units and the blocks' own rows.
-    let mut starts_units: Vec<StartUnit> = Vec::with_capacity(starts.len());
-    let mut mids: Vec<(&mut [Node], usize)> = Vec::with_capacity(starts.len());
+    // Split the nodes into the block-start units (shared) and the blocks' own rows.
+    let mut shared: Vec<SharedUnit> = Vec::with_capacity(starts.len());
+    let mut blocks: Vec<Block> = Vec::with_capacity(starts.len());
     let mut nodes_rest: &mut [Node] = nodes;
-    let mut bonded = Some(bonded);
+    let mut bonded = Some(bonded.as_mut_slice());
     for (b, &z0) in starts.iter().enumerate() {
         let (r0, n0) = unit_rows(&l, z0);
         let (top, rest) = std::mem::take(&mut nodes_rest).split_at_mut(n0 * ncols);
-        starts_units.push(StartUnit {
-            rows: top,
-            row: r0,
-            bonded: if n0 == 2 { bonded.take() } else { None },
+        shared.push(SharedUnit {
+            u: z0,
+            len: top.len(),
+            nodes: top.as_mut_ptr(),
+            bonded: if n0 == 2 {
+                bonded.take().map(|v| (v.as_mut_ptr(), v.len()))
+            } else {
+                None
+            },
+            state: AtomicU8::new(FREE),
+            lost: UnsafeCell::new(0.0),
         });
         let mid_row = r0 + n0;
         let mid_end = match starts.get(b + 1) {
@@ -187,56 +301,34 @@ pub fn sweep(
             None => l.nrows(),
         };
         let (mid, rest) = rest.split_at_mut((mid_end - mid_row) * ncols);
-        mids.push((mid, mid_row));
-        nodes_rest = rest;
-    }
-
-    // Block-start units first (they read the zone row above their block), in
-    // parallel: each writes only its own rows, the interface unit its bonding state.
-    let all_zones: &[Zone4] = zones.blocks();
-    let lost: f64 = starts_units
-        .par_iter_mut()
-        .with_max_len(1)
-        .map(|u| match u.bonded.as_mut() {
-            Some(bonded) => {
-                let (flyer, target) = u.rows.split_at_mut(ncols);
-                boundary::interface_rows(&l, all_zones, flyer, target, bonded, s)
-            }
-            None => {
-                step::node_row(&l, all_zones, 0, u.row, u.rows, s);
-                0.0
-            }
-        })
-        .sum();
-
-    // The blocks: own rows mutable, the start units on either side shared.
-    let tops: Vec<(&[Node], usize)> = starts_units.iter().map(|u| (&*u.rows, u.row)).collect();
-    let mut blocks = Vec::with_capacity(starts.len());
-    let mut zones_rest: &mut [Zone4] = zones.blocks_mut();
-    for (b, ((mid, mid_row), &z0)) in mids.into_iter().zip(starts).enumerate() {
-        let z1 = starts.get(b + 1).copied().unwrap_or(nz);
-        let (zb, rest) = std::mem::take(&mut zones_rest).split_at_mut((z1 - z0) * nb);
-        zones_rest = rest;
-        let (bottom, bottom_row) = tops.get(b + 1).copied().unwrap_or((&[], usize::MAX));
         blocks.push(Block {
             z0,
-            z1,
-            last: b + 1 == starts.len(),
-            top: tops[b].0,
-            top_row: tops[b].1,
+            z1: starts.get(b + 1).copied().unwrap_or(nz),
             mid,
             mid_row,
-            bottom,
-            bottom_row,
-            zones: zb,
         });
+        nodes_rest = rest;
     }
 
     let rate = blocks
         .par_iter_mut()
+        .enumerate()
         .with_max_len(1)
-        .map(|blk| blk.sweep(&l, s, zones_too, mats, ph))
+        .map(|(b, blk)| {
+            blk.sweep(
+                &l,
+                &zr,
+                &shared[b],
+                shared.get(b + 1),
+                s,
+                zones_too,
+                mats,
+                ph,
+            )
+        })
         .try_reduce(|| 0.0, |a, b| Ok(a.max(b)))?;
+    // Every unit is `DONE` (each block advanced or waited for its own start).
+    let lost = shared.iter_mut().map(|u| *u.lost.get_mut()).sum();
     Ok((lost, rate))
 }
 
@@ -296,7 +388,13 @@ mod tests {
         let every_row: Vec<usize> = (0..l.nzrows()).collect();
         let fine = run(&every_row);
         let mixed = run(&block_starts(&l, 3));
-        for other in [&fine, &mixed] {
+        // One-row blocks on two threads: the shared units are claimed from both sides.
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let contended = pool.install(|| run(&every_row));
+        for other in [&fine, &mixed, &contended] {
             for (a, b) in coarse.nodes.iter().zip(&other.nodes) {
                 assert_eq!((a.x, a.y, a.vx, a.vy), (b.x, b.y, b.vx, b.vy));
             }

@@ -13,6 +13,7 @@
 //! 2 = (i+1, bottom), 3 = (i, bottom), where "top" is the node row of smaller y.
 
 use super::lanes::{LANES, V};
+use rayon::prelude::*;
 
 /// A mesh node (aligned to a cache line: it is exactly one). The field order is fixed
 /// (`repr(C)`): the zone kernel loads `x, y, vx, vy` as one 32-byte vector.
@@ -275,6 +276,38 @@ impl Zones {
         }
     }
 
+    /// Change every zone with `f(row, column, zone)`, the rows in parallel; returns the
+    /// largest value `f` returns (0 without zones; NaNs ignored, as `f64::max` does),
+    /// which does not depend on the order.
+    pub fn update_max(&mut self, f: impl Fn(usize, usize, &mut Zone) -> f64 + Sync + Send) -> f64 {
+        use rayon::prelude::*;
+        let nx = self.nx;
+        self.blocks
+            .par_chunks_mut(self.nb.max(1))
+            .enumerate()
+            .map(|(jz, row)| {
+                let mut most = 0.0f64;
+                for i in 0..nx {
+                    let b = &mut row[i / LANES];
+                    let mut z = b.get(i % LANES);
+                    most = most.max(f(jz, i, &mut z));
+                    // The spare lanes after the row's last zone are its copies.
+                    let end = if i + 1 == nx { LANES } else { i % LANES + 1 };
+                    for k in i % LANES..end {
+                        b.set(k, &z);
+                    }
+                }
+                most
+            })
+            .reduce(|| 0.0, f64::max)
+    }
+
+    /// Mass of zone `i` of row `jz`.
+    #[inline]
+    pub fn mass(&self, jz: usize, i: usize) -> f64 {
+        self.blocks[jz * self.nb + i / LANES].mass.0[i % LANES]
+    }
+
     /// The blocks, row-major.
     pub fn blocks(&self) -> &[Zone4] {
         &self.blocks
@@ -459,25 +492,8 @@ impl Mesh {
         };
         let (nrows, ncols) = (l.nrows(), l.ncols());
         let flyer_t = nyf as f64 * cell_m;
-        m.nodes = vec![Node::default(); nrows * ncols];
-        for r in 0..nrows {
-            // Flyer rows 0..=nyf span y in [−flyer_t, 0]; target rows nyf+1.. span [0, H].
-            let y = if r <= nyf {
-                -flyer_t + r as f64 * cell_m
-            } else {
-                (r - nyf - 1) as f64 * cell_m
-            };
-            let v = if r <= nyf { flyer_velocity_mps } else { 0.0 };
-            for i in 0..ncols {
-                let n = &mut m.nodes[r * ncols + i];
-                n.x = i as f64 * cell_m;
-                n.y = y;
-                n.vy = v;
-                n.vcy = v;
-            }
-        }
         let area = cell_m * cell_m;
-        m.zones.update(|jz, i, z| {
+        m.zones.update_max(|jz, i, z| {
             let mat = if jz < nyf {
                 flyer_mat
             } else {
@@ -488,21 +504,37 @@ impl Mesh {
             z.area = area;
             z.mass = z.rho * area;
             z.inv_mass = 1.0 / z.mass;
+            0.0
         });
-        // Lumped nodal masses: a quarter of each adjacent zone.
-        for r in 0..nrows {
-            for i in 0..ncols {
-                let mut mass = 0.0;
-                for jz in [l.zone_below(r), l.zone_above(r)].into_iter().flatten() {
-                    for iz in [l.left_zone(i), l.right_zone(i)].into_iter().flatten() {
-                        mass += 0.25 * m.zones.get(jz, iz).mass;
+        // Positions and velocities; lumped nodal masses, a quarter of each adjacent zone.
+        m.nodes = vec![Node::default(); nrows * ncols];
+        let zones = &m.zones;
+        m.nodes
+            .par_chunks_mut(ncols)
+            .enumerate()
+            .for_each(|(r, row)| {
+                // Flyer rows 0..=nyf span y in [−flyer_t, 0]; target rows nyf+1.. [0, H].
+                let y = if r <= nyf {
+                    -flyer_t + r as f64 * cell_m
+                } else {
+                    (r - nyf - 1) as f64 * cell_m
+                };
+                let v = if r <= nyf { flyer_velocity_mps } else { 0.0 };
+                for (i, n) in row.iter_mut().enumerate() {
+                    n.x = i as f64 * cell_m;
+                    n.y = y;
+                    n.vy = v;
+                    n.vcy = v;
+                    let mut mass = 0.0;
+                    for jz in [l.zone_below(r), l.zone_above(r)].into_iter().flatten() {
+                        for iz in [l.left_zone(i), l.right_zone(i)].into_iter().flatten() {
+                            mass += 0.25 * zones.mass(jz, iz);
+                        }
                     }
+                    n.mass = mass;
+                    n.inv_mass = 1.0 / mass;
                 }
-                let n = &mut m.nodes[r * ncols + i];
-                n.mass = mass;
-                n.inv_mass = 1.0 / mass;
-            }
-        }
+            });
         m
     }
 }
@@ -530,6 +562,33 @@ mod tests {
             .map(|(r, i)| mp.nodes[r * (nx + 1) + i].mass)
             .sum();
         assert!((zm - nm).abs() < 1e-12 * zm);
+    }
+
+    #[test]
+    fn update_max_sets_every_zone_and_the_spare_lanes() {
+        // Five zones a row: the second block's lanes 1–3 are spares, copies of zone 4.
+        let (nx, rows) = (5, 3);
+        let mut z = Zones::new(nx, rows);
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let most = pool.install(|| {
+            z.update_max(|jz, i, zone| {
+                zone.e = (10 * jz + i) as f64;
+                zone.mass = 1.0 + i as f64;
+                zone.e
+            })
+        });
+        assert_eq!(most, 24.0);
+        for jz in 0..rows {
+            for i in 0..nx {
+                assert_eq!(z.get(jz, i).e, (10 * jz + i) as f64);
+                assert_eq!(z.mass(jz, i), 1.0 + i as f64);
+            }
+            let last = &z.blocks()[jz * 2 + 1];
+            assert_eq!(last.e.0, [(10 * jz + 4) as f64; LANES]);
+        }
     }
 
     #[test]

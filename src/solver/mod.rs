@@ -377,10 +377,9 @@ fn run(
 
     let v0 = scene.impact.velocity_mps;
     let mut mesh = Mesh::new(nx, nyf, nyt, cell, periodic, 0, &target_mat, &rho0, v0);
-    let mut rate0 = 0.0f64;
-    mesh.zones.update(|_, _, z| {
-        rate0 = rate0.max(step::init_zone(z, &zmats[z.mat as usize], &ph, cell));
-    });
+    let rate0 = mesh
+        .zones
+        .update_max(|_, _, z| step::init_zone(z, &zmats[z.mat as usize], &ph, cell));
     let l = mesh.layout;
     let end_time = scene.end_time_s(mats[1].eos.c0_mps);
     let interval = sv.output_interval_s;

@@ -576,8 +576,8 @@ fn pmma_matrix_reproduces_table_3_hugoniot() {
 
 #[test]
 fn study_composites_match_table_4() {
-    // The mesoscale scenes at 40 µm (the scenes' 20 µm gives Us within 1 % of this; see the
-    // README) against Table 4: Us (10 % arrival) within 5 %, plateau within 10 % — the
+    // The mesoscale scenes (10 mm wide) at 40 µm (the scenes' 20 µm gives Us within 1 % of
+    // this; see the README) against Table 4: Us (10 % arrival) within 5 %, plateau within 10 % — the
     // issue's tolerances. (name, ufs m/s, Us m/s, and the range of the 100 free-surface
     // points' velocity after the rise the study reports where it does, m/s.)
     let table4 = [
@@ -634,8 +634,11 @@ fn study_composites_match_table_4() {
         rises.push(m.rise_time_s);
     }
     // A finite rise, far longer than the homogeneous column's (~20 ns at 20 µm, the
-    // artificial viscosity's width), and longer at 1.1–1.2 GPa than at 1.9–3.1 GPa.
-    // (Cu-GPC's rise is not below Al-GPC's with these seeds: the README says so.)
+    // artificial viscosity's width), that shrinks with stress: 1.1–1.2 GPa (the two Mg
+    // experiments, 4 % apart in stress), then 1.9 GPa, then 3.1 GPa.
     assert!(rises.iter().all(|&r| r > 100e-9), "{rises:?}");
-    assert!(rises[0].min(rises[1]) > rises[2].max(rises[3]), "{rises:?}");
+    assert!(
+        rises[0].min(rises[1]) > rises[2] && rises[2] > rises[3],
+        "{rises:?}"
+    );
 }

@@ -105,6 +105,9 @@ pub trait Lanes:
     fn min(self, o: Self) -> Self;
     /// Square root per lane.
     fn sqrt(self) -> Self;
+    /// `self · a + b` per lane, rounded once (IEEE fused multiply–add, as
+    /// [`f64::mul_add`]).
+    fn mul_add(self, a: Self, b: Self) -> Self;
     /// `self > o` per lane (false where either is NaN).
     fn gt(self, o: Self) -> Self::M;
     /// `self < o` per lane (false where either is NaN).
@@ -145,7 +148,8 @@ pub trait Lanes:
 
 /// `e^x` per lane, within two units in the last place (Cody–Waite reduction
 /// `x = k ln2 + r`, `|r| ≤ ½ ln2`, with `ln2` split in two; Taylor series of `e^r` to
-/// degree 13, whose truncation is below `4e-18`; `2^k` built in the exponent bits).
+/// degree 13, whose truncation is below `4e-18`, by Horner's scheme in fused
+/// multiply–adds; `2^k` built in the exponent bits).
 /// Lanes with `|x| > 708` or NaN take [`f64::exp`]. One code for every lane type, so
 /// they give the same bits.
 #[inline(always)]
@@ -177,11 +181,13 @@ pub fn exp_lanes<W: Lanes>(x_in: W) -> W {
     let t = x * LOG2E + SHIFT;
     let kf = t - SHIFT;
     let r = (x - kf * LN2_HI) - kf * LN2_LO;
-    let mut p = r * INV_FACT[11] + INV_FACT[10];
+    // Horner's scheme in fused multiply–adds.
+    let mut p = r.mul_add(W::splat(INV_FACT[11]), W::splat(INV_FACT[10]));
     for &c in INV_FACT[..10].iter().rev() {
-        p = p * r + c;
+        p = p.mul_add(r, W::splat(c));
     }
-    p = (p * r + 1.0) * r + 1.0;
+    let one = W::splat(1.0);
+    p = p.mul_add(r, one).mul_add(r, one);
     let mut e = p * W::pow2_from_shifted(t);
     if W::any(outside) {
         let (out, xs) = (W::mask(outside), x_in.to_v());
@@ -217,6 +223,11 @@ impl Lanes for V {
     #[inline(always)]
     fn sqrt(self) -> V {
         V::sqrt(self)
+    }
+
+    #[inline(always)]
+    fn mul_add(self, a: V, b: V) -> V {
+        V::from_fn(|k| self.0[k].mul_add(a.0[k], b.0[k]))
     }
 
     #[inline(always)]
@@ -297,6 +308,14 @@ impl Lanes for V {
     }
 }
 
+/// Whether this processor runs the AVX2 builds of the kernels ([`avx::Y`]): AVX2 and FMA
+/// (every x86-64 processor with AVX2 since 2013 has both).
+#[cfg(target_arch = "x86_64")]
+#[inline]
+pub fn avx2_fma() -> bool {
+    std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+}
+
 /// [`Lanes`] in one AVX register.
 #[cfg(target_arch = "x86_64")]
 pub mod avx {
@@ -304,17 +323,17 @@ pub mod avx {
     use std::arch::x86_64::{
         __m256d, _mm256_add_epi64, _mm256_add_pd, _mm256_and_pd, _mm256_andnot_pd,
         _mm256_blendv_pd, _mm256_castpd_si256, _mm256_castsi256_pd, _mm256_cmp_pd, _mm256_div_pd,
-        _mm256_loadu_pd, _mm256_max_pd, _mm256_min_pd, _mm256_movemask_pd, _mm256_mul_pd,
-        _mm256_or_pd, _mm256_set1_epi64x, _mm256_set1_pd, _mm256_set_epi64x, _mm256_slli_epi64,
-        _mm256_sqrt_pd, _mm256_storeu_pd, _mm256_sub_pd, _mm256_xor_pd, _CMP_GT_OQ, _CMP_LE_OQ,
-        _CMP_LT_OQ, _CMP_UNORD_Q,
+        _mm256_fmadd_pd, _mm256_loadu_pd, _mm256_max_pd, _mm256_min_pd, _mm256_movemask_pd,
+        _mm256_mul_pd, _mm256_or_pd, _mm256_set1_epi64x, _mm256_set1_pd, _mm256_set_epi64x,
+        _mm256_slli_epi64, _mm256_sqrt_pd, _mm256_storeu_pd, _mm256_sub_pd, _mm256_xor_pd,
+        _CMP_GT_OQ, _CMP_LE_OQ, _CMP_LT_OQ, _CMP_UNORD_Q,
     };
     use std::ops::{Add, Div, Mul, Neg, Sub};
 
     /// Four `f64` lanes in an AVX register.
     ///
     /// Only the AVX2 build of the zone kernel makes these: it runs after
-    /// `is_x86_feature_detected!("avx2")`, and the operations (`#[inline(always)]`) are
+    /// [`super::avx2_fma`], and the operations (`#[inline(always)]`) are
     /// compiled into it. Making one anywhere else is a bug (checked in debug builds).
     #[derive(Debug, Clone, Copy)]
     pub struct Y(__m256d);
@@ -325,7 +344,7 @@ pub mod avx {
 
     #[inline(always)]
     fn avx_present() {
-        debug_assert!(std::arch::is_x86_feature_detected!("avx2"));
+        debug_assert!(super::avx2_fma());
     }
 
     macro_rules! avx_binop {
@@ -404,6 +423,12 @@ pub mod avx {
         fn sqrt(self) -> Y {
             // SAFETY: see `Y`. Correctly rounded, as `f64::sqrt`.
             Y(unsafe { _mm256_sqrt_pd(self.0) })
+        }
+
+        #[inline(always)]
+        fn mul_add(self, a: Y, b: Y) -> Y {
+            // SAFETY: see `Y`. One rounding, as `f64::mul_add`.
+            Y(unsafe { _mm256_fmadd_pd(self.0, a.0, b.0) })
         }
 
         #[inline(always)]
@@ -653,10 +678,10 @@ mod tests {
     #[test]
     fn avx_lanes_give_the_portable_bits() {
         use super::avx::Y;
-        if !std::arch::is_x86_feature_detected!("avx2") {
+        if !crate::solver::lanes::avx2_fma() {
             return;
         }
-        fn ops<W: Lanes>(a: V, b: V) -> ([V; 9], [Mask; 7]) {
+        fn ops<W: Lanes>(a: V, b: V) -> ([V; 10], [Mask; 7]) {
             let (x, y) = (W::from_v(a), W::from_v(b));
             let vals = [
                 x + y * 3.0 - x / y,
@@ -668,6 +693,7 @@ mod tests {
                 (x * 1e-2).exp(),
                 x.le_count(y),
                 W::select(x.lt(y), x, y),
+                x.mul_add(y, x * 0.5),
             ]
             .map(W::to_v);
             let masks = [
@@ -682,6 +708,14 @@ mod tests {
             .map(W::mask);
             (vals, masks)
         }
+        // The multiply–add rounds once: (1 + 2⁻³⁰)(1 − 2⁻³⁰) − 1 = −2⁻⁶⁰ exactly, where
+        // the product alone rounds to 1.
+        fn fused<W: Lanes>() -> V {
+            let (a, b) = (1.0 + 2f64.powi(-30), 1.0 - 2f64.powi(-30));
+            W::splat(a).mul_add(W::splat(b), W::splat(-1.0)).to_v()
+        }
+        assert_eq!(fused::<V>(), V::splat(-(2f64.powi(-60))));
+        assert_eq!(fused::<Y>(), V::splat(-(2f64.powi(-60))));
         let special = [
             0.0,
             -0.0,

@@ -145,7 +145,7 @@ impl<W: Lanes> Quad<W> {
     /// `A = Σ b_x x = 2(β0 γ1 − β1 γ0)` (half the cross product of the diagonals).
     #[inline(always)]
     fn area(&self) -> W {
-        (self.b0 * self.g1 - self.b1 * self.g0) * 2.0
+        self.b0.mul_add(self.g1, -(self.b1 * self.g0)) * 2.0
     }
 }
 
@@ -233,7 +233,7 @@ impl Health {
     /// [`Health::fine`] by packed compares and one mask test (`x·0 = 0` exactly when `x`
     /// is finite).
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,fma")]
     #[inline]
     fn fine_avx2(&self) -> bool {
         use std::arch::x86_64::{
@@ -241,7 +241,7 @@ impl Health {
             _mm256_movemask_pd, _mm256_mul_pd, _mm256_set1_pd, _mm256_setzero_pd, _CMP_EQ_OQ,
             _CMP_GT_OQ, _CMP_LT_OQ,
         };
-        #[target_feature(enable = "avx2")]
+        #[target_feature(enable = "avx2,fma")]
         #[inline]
         fn ld(v: &V) -> __m256d {
             // SAFETY: `v.0` holds four f64.
@@ -414,19 +414,19 @@ impl Corners {
     /// loads and 32 shuffles where the lane-wise gather takes 64 scalar loads. The same
     /// values, moved, not computed.
     #[cfg(target_arch = "x86_64")]
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,fma")]
     #[inline]
     fn of_full_avx2(top: &[Node; LANES + 1], bot: &[Node; LANES + 1]) -> Corners {
         use std::arch::x86_64::{__m256d, _mm256_load_pd, _mm256_storeu_pd};
         const _: () = assert!(std::mem::align_of::<Node>() >= 32 && LANES == 4);
-        #[target_feature(enable = "avx2")]
+        #[target_feature(enable = "avx2,fma")]
         #[inline]
         fn load(n: &Node) -> __m256d {
             // SAFETY: `Node` is `repr(C)`, 64-byte aligned and begins with the four f64
             // fields x, y, vx, vy; the pointer comes from the whole node.
             unsafe { _mm256_load_pd((n as *const Node).cast::<f64>()) }
         }
-        #[target_feature(enable = "avx2")]
+        #[target_feature(enable = "avx2,fma")]
         #[inline]
         fn lane(m: __m256d) -> V {
             let mut v = V::splat(0.0);
@@ -576,20 +576,20 @@ fn zone_kernel<W: Lanes>(
     let dvy02 = cvy[0] - cvy[2];
     let dvy13 = cvy[1] - cvy[3];
     let qn = Quad::of(&cx, &cy);
-    let qdt = 0.25 * dt;
+    let (qdt, mqdt) = (W::splat(0.25 * dt), W::splat(-0.25 * dt));
     let qm = Quad {
-        b0: qn.b0 - dvy13 * qdt,
-        b1: qn.b1 + dvy02 * qdt,
-        g0: qn.g0 + dvx13 * qdt,
-        g1: qn.g1 - dvx02 * qdt,
+        b0: dvy13.mul_add(mqdt, qn.b0),
+        b1: dvy02.mul_add(qdt, qn.b1),
+        g0: dvx13.mul_add(qdt, qn.g0),
+        g1: dvx02.mul_add(mqdt, qn.g1),
     };
     let am = qm.area();
     let inv = W::splat(1.0) / am;
     // Σ_a v_a b_a over the corners, with opposite corners' entries opposite.
-    let l0 = qm.b0 * dvx02 + qm.b1 * dvx13; // ∂vx/∂x · A
-    let l1 = qm.g0 * dvx02 + qm.g1 * dvx13; // ∂vx/∂y · A
-    let l2 = qm.b0 * dvy02 + qm.b1 * dvy13; // ∂vy/∂x · A
-    let l3 = qm.g0 * dvy02 + qm.g1 * dvy13; // ∂vy/∂y · A
+    let l0 = qm.b0.mul_add(dvx02, qm.b1 * dvx13); // ∂vx/∂x · A
+    let l1 = qm.g0.mul_add(dvx02, qm.g1 * dvx13); // ∂vx/∂y · A
+    let l2 = qm.b0.mul_add(dvy02, qm.b1 * dvy13); // ∂vy/∂x · A
+    let l3 = qm.g0.mul_add(dvy02, qm.g1 * dvy13); // ∂vy/∂y · A
     let (dxx, dyy) = (l0 * inv, l3 * inv);
     let dxy = (l1 + l2) * 0.5 * inv;
     let w = (l1 - l2) * 0.5 * inv;
@@ -605,18 +605,21 @@ fn zone_kernel<W: Lanes>(
 
     // Artificial viscosity at n+½ (ρ and l² = A of the mid-step zone).
     let c_old = W::from_v(zb.c);
-    let q = mass * inv * (am * (ph.cq * ph.cq) * dneg * dneg - am.sqrt() * ph.cl * c_old * dneg);
+    let q = mass
+        * inv
+        * (am * (ph.cq * ph.cq) * dneg).mul_add(dneg, -(am.sqrt() * ph.cl * c_old * dneg));
 
     // Deviatoric stress: Jaumann trial, then the radial return of the yielding lanes.
     let g = mv(|m| m.g);
     let (sxx0, syy0, sxy0) = (W::from_v(zb.sxx), W::from_v(zb.syy), W::from_v(zb.sxy));
     let dm = d * (1.0 / 3.0);
     let g2 = g * 2.0 * dt;
-    let sxx = sxx0 + g2 * (dxx - dm) + w * 2.0 * sxy0 * dt;
-    let syy = syy0 + g2 * (dyy - dm) - w * 2.0 * sxy0 * dt;
-    let sxy = sxy0 + g2 * dxy + w * (syy0 - sxx0) * dt;
+    let (wdt, w2dt) = (w * dt, w * (2.0 * dt));
+    let sxx = w2dt.mul_add(sxy0, g2.mul_add(dxx - dm, sxx0));
+    let syy = (-w2dt).mul_add(sxy0, g2.mul_add(dyy - dm, syy0));
+    let sxy = wdt.mul_add(syy0 - sxx0, g2.mul_add(dxy, sxy0));
     let szz = -(sxx + syy);
-    let j2 = (sxx * sxx + syy * syy + szz * szz + sxy * 2.0 * sxy) * 1.5;
+    let j2 = sxx.mul_add(sxx, syy.mul_add(syy, szz.mul_add(szz, sxy * 2.0 * sxy))) * 1.5;
     let has_g = g.gt(zero);
     let plastic = j2.gt(mv(|m| m.elastic_limit_sq));
     // Every lane, the spare ones too: they must stay copies of the row's last zone.
@@ -658,7 +661,7 @@ fn zone_kernel<W: Lanes>(
     let de_dev = am
         * dt
         * inv_mass
-        * ((sxx + sxx0) * 0.5 * dxx + (syy + syy0) * 0.5 * dyy + (sxy + sxy0) * dxy);
+        * ((sxx + sxx0) * 0.5).mul_add(dxx, ((syy + syy0) * 0.5).mul_add(dyy, (sxy + sxy0) * dxy));
     let de_hg = W::from_v(zb.hg_power) * dt * inv_mass;
 
     // Energy and pressure, exact for p = A(ρ) + B(ρ) e (Mie-Grüneisen,
@@ -675,31 +678,37 @@ fn zone_kernel<W: Lanes>(
     let (eta, pa, pb, dpa, dpb) = linear_in_e_lanes(&ec, rho_new, v_new);
     let e0 = W::from_v(zb.e) + de_dev + de_hg;
     let p_old = W::from_v(zb.p);
-    let e_free = (e0 - ((p_old + pa) * 0.5 + q) * dv) / (pb * 0.5 * dv + 1.0);
-    let p_free = pa + pb * e_free;
+    let e_free =
+        (-((p_old + pa) * 0.5 + q)).mul_add(dv, e0) / (pb * 0.5).mul_add(dv, W::splat(1.0));
+    let p_free = pb.mul_add(e_free, pa);
     let p_min = mv(|m| m.p_min);
     let cut = p_free.lt(p_min);
     let p = W::select(cut, p_min, p_free);
-    let e = W::select(cut, e0 - ((p_old + p_min) * 0.5 + q) * dv, e_free);
+    let e = W::select(cut, (-((p_old + p_min) * 0.5 + q)).mul_add(dv, e0), e_free);
 
     // Sound speed and signal rate at the new state (1/l_min = longest diagonal / A).
-    let cb2 = (dpa + dpb * e + p * pb * v_new * v_new).max(mv(|m| m.eos_kernel.c2_floor));
-    let c2 = cb2 + mv(|m| m.g4_3) * v_new;
+    let cb2 = (p * pb * v_new)
+        .mul_add(v_new, dpb.mul_add(e, dpa))
+        .max(mv(|m| m.eos_kernel.c2_floor));
+    let c2 = mv(|m| m.g4_3).mul_add(v_new, cb2);
     let cs = c2.sqrt();
     let ln_ = an.sqrt();
-    let beta = cs * ph.cl + ln_ * (2.0 * ph.cq * ph.cq) * (-dneg);
+    let beta = (ln_ * (2.0 * ph.cq * ph.cq)).mul_add(-dneg, cs * ph.cl);
     // Longest diagonal² = 4 max(β1² + γ1², β0² + γ0²).
-    let half_diag2 = (qn.b1 * qn.b1 + qn.g1 * qn.g1).max(qn.b0 * qn.b0 + qn.g0 * qn.g0);
-    let rate = (beta + (beta * beta + c2).sqrt()) * (half_diag2.sqrt() * 2.0 * ia);
+    let half_diag2 = qn
+        .b1
+        .mul_add(qn.b1, qn.g1 * qn.g1)
+        .max(qn.b0.mul_add(qn.b0, qn.g0 * qn.g0));
+    let rate = (beta + beta.mul_add(beta, c2).sqrt()) * (half_diag2.sqrt() * 2.0 * ia);
 
     // Corner forces for the next node update, f_a = −σ·b_a: stress part (opposite
     // corners opposite).
     let pq = p + q;
     let (txx, tyy, txy) = (sxx - pq, syy - pq, sxy);
-    let fx0 = -(txx * qn.b0 + txy * qn.g0);
-    let fx1 = -(txx * qn.b1 + txy * qn.g1);
-    let fy0 = -(txy * qn.b0 + tyy * qn.g0);
-    let fy1 = -(txy * qn.b1 + tyy * qn.g1);
+    let fx0 = -txx.mul_add(qn.b0, txy * qn.g0);
+    let fx1 = -txx.mul_add(qn.b1, txy * qn.g1);
+    let fy0 = -txy.mul_add(qn.b0, tyy * qn.g0);
+    let fy1 = -txy.mul_add(qn.b1, tyy * qn.g1);
     let mut fx = [fx0, fx1, -fx0, -fx1];
     let mut fy = [fy0, fy1, -fy0, -fy1];
     // Hourglass part (viscous Flanagan–Belytschko): γ = Γ − (Γ·x) b_x/A − (Γ·y) b_y/A
@@ -708,8 +717,8 @@ fn zone_kernel<W: Lanes>(
     if ph.hourglass > 0.0 {
         let gx = cx[0] - cx[1] + cx[2] - cx[3];
         let gy = cy[0] - cy[1] + cy[2] - cy[3];
-        let u0 = (gx * qn.b0 + gy * qn.g0) * ia;
-        let u1 = (gx * qn.b1 + gy * qn.g1) * ia;
+        let u0 = gx.mul_add(qn.b0, gy * qn.g0) * ia;
+        let u1 = gx.mul_add(qn.b1, gy * qn.g1) * ia;
         let gam = [
             W::splat(1.0) - u0,
             W::splat(-1.0) - u1,
@@ -717,15 +726,16 @@ fn zone_kernel<W: Lanes>(
             u1 + (-1.0),
         ];
         // Σ γ_a v_a = Γ·v − u0 (v0 − v2) − u1 (v1 − v3).
-        let qx = cvx[0] - cvx[1] + cvx[2] - cvx[3] - u0 * dvx02 - u1 * dvx13;
-        let qy = cvy[0] - cvy[1] + cvy[2] - cvy[3] - u0 * dvy02 - u1 * dvy13;
+        let (mu0, mu1) = (-u0, -u1);
+        let qx = mu1.mul_add(dvx13, mu0.mul_add(dvx02, cvx[0] - cvx[1] + cvx[2] - cvx[3]));
+        let qy = mu1.mul_add(dvy13, mu0.mul_add(dvy02, cvy[0] - cvy[1] + cvy[2] - cvy[3]));
         let coef = rho_new * (0.25 * ph.hourglass) * cs * ln_;
-        let (cx, cy) = (coef * qx, coef * qy);
+        let (mcx, mcy) = (-(coef * qx), -(coef * qy));
         for a in 0..4 {
-            fx[a] = fx[a] - cx * gam[a];
-            fy[a] = fy[a] - cy * gam[a];
+            fx[a] = mcx.mul_add(gam[a], fx[a]);
+            fy[a] = mcy.mul_add(gam[a], fy[a]);
         }
-        hg_power = coef * (qx * qx + qy * qy);
+        hg_power = coef * qx.mul_add(qx, qy * qy);
     }
 
     // Failures, before any store: whether there is one (`fine`), then, only if there
@@ -875,8 +885,8 @@ fn radial_return_lanes(
     f: &mut Flow,
 ) -> Mask {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: `radial_return_avx2` only requires AVX2, which this processor has
+    if crate::solver::lanes::avx2_fma() {
+        // SAFETY: `radial_return_avx2` only requires AVX2 and FMA, which this processor has
         // (checked just above).
         return unsafe { radial_return_avx2(mk, same, yielding, g, dt, j2, f) };
     }
@@ -885,7 +895,7 @@ fn radial_return_lanes(
 
 /// [`radial_return`] compiled with AVX2 enabled, in AVX instructions.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn radial_return_avx2(
     mk: &[&ZoneMaterial; LANES],
     same: bool,
@@ -902,12 +912,16 @@ fn radial_return_avx2(
 /// velocities at `n+½`), [`LANES`] zones per call of [`update_zones`]. Returns the
 /// largest signal rate of the row, or the column and reason of the first failing zone.
 ///
-/// On x86-64 processors with AVX2 the same kernel runs in AVX instructions (the lane
-/// type [`super::lanes::avx::Y`], the [`Kernel`] `Avx2`: corners gathered by 4×4
+/// On x86-64 processors with AVX2 and FMA the same kernel runs in AVX instructions (the
+/// lane type [`super::lanes::avx::Y`], the [`Kernel`] `Avx2`: corners gathered by 4×4
 /// transposes, the checks as packed compares). Rust never contracts `a·b + c` into a
-/// fused multiply-add on its own, the AVX instructions are the same IEEE operations
-/// lane by lane, and division and square root are correctly rounded, so both builds
-/// give bit-identical results (tested).
+/// fused multiply-add on its own: the kernel's fused multiply–adds are written out
+/// ([`Lanes::mul_add`]: `vfmadd` in AVX, [`f64::mul_add`] lane by lane in the portable
+/// build), the AVX instructions are the same IEEE operations lane by lane, and
+/// division and square root are correctly rounded, so both builds give bit-identical
+/// results (tested). The fused form rounds once where `a·b + c` rounds twice, and
+/// shortens the dependency chains (the trial stress, the energy and pressure, the
+/// sound speed, the corner and hourglass forces).
 pub fn update_row(
     row: &mut [Zone4],
     top: &[Node],
@@ -917,8 +931,8 @@ pub fn update_row(
     ph: &Physics,
 ) -> Result<f64, (usize, ZoneFailure)> {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: `update_row_avx2` only requires AVX2, which this processor has
+    if crate::solver::lanes::avx2_fma() {
+        // SAFETY: `update_row_avx2` only requires AVX2 and FMA, which this processor has
         // (checked just above).
         return unsafe { update_row_avx2(row, top, bot, dt, mats, ph) };
     }
@@ -927,7 +941,7 @@ pub fn update_row(
 
 /// [`update_row`] with the AVX2 [`Kernel`], compiled with AVX2 enabled.
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn update_row_avx2(
     row: &mut [Zone4],
     top: &[Node],
@@ -1029,8 +1043,8 @@ pub fn advance_node(n: &mut Node, fx: f64, fy: f64, fix_x: bool, s: Steps) {
 /// the same bits either way; the two edge columns go through [`gather`].
 pub fn node_row(l: &Layout, zones: &[Zone4], zrow0: usize, r: usize, row: &mut [Node], s: Steps) {
     #[cfg(target_arch = "x86_64")]
-    if std::arch::is_x86_feature_detected!("avx2") {
-        // SAFETY: `node_row_avx2` only requires AVX2, which this processor has (checked
+    if crate::solver::lanes::avx2_fma() {
+        // SAFETY: `node_row_avx2` only requires AVX2 and FMA, which this processor has (checked
         // just above).
         return unsafe { node_row_avx2(l, zones, zrow0, r, row, s) };
     }
@@ -1039,7 +1053,7 @@ pub fn node_row(l: &Layout, zones: &[Zone4], zrow0: usize, r: usize, row: &mut [
 
 /// [`node_row`] compiled with AVX2 enabled, its interior blocks by [`node_block_avx2`].
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 fn node_row_avx2(l: &Layout, zones: &[Zone4], zrow0: usize, r: usize, row: &mut [Node], s: Steps) {
     node_row_with::<true>(l, zones, zrow0, r, row, s);
 }
@@ -1144,7 +1158,7 @@ fn node_interior<const BELOW: bool, const ABOVE: bool, const AVX2: bool>(
 /// The 4×4 transpose of four rows of four `f64`: element `j` of row `k` becomes element
 /// `k` of row `j` (four nodes' leading fields into one vector per field, and back).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 #[inline]
 fn transpose4_avx2(r: [std::arch::x86_64::__m256d; 4]) -> [std::arch::x86_64::__m256d; 4] {
     use std::arch::x86_64::{_mm256_permute2f128_pd, _mm256_unpackhi_pd, _mm256_unpacklo_pd};
@@ -1166,7 +1180,7 @@ fn transpose4_avx2(r: [std::arch::x86_64::__m256d; 4]) -> [std::arch::x86_64::__
 /// update of [`advance_node`] per lane, and the transpose back. `below` and `above`
 /// hold blocks `j − 1` and `j` of the zone rows (`None` where there is no row).
 #[cfg(target_arch = "x86_64")]
-#[target_feature(enable = "avx2")]
+#[target_feature(enable = "avx2,fma")]
 #[inline]
 fn node_block_avx2<const BELOW: bool, const ABOVE: bool>(
     below: Option<&[Zone4]>,
@@ -1178,7 +1192,7 @@ fn node_block_avx2<const BELOW: bool, const ABOVE: bool>(
         __m256d, _mm256_add_pd, _mm256_blend_pd, _mm256_load_pd, _mm256_loadu_pd, _mm256_mul_pd,
         _mm256_permute4x64_pd, _mm256_set1_pd, _mm256_setzero_pd, _mm256_store_pd,
     };
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,fma")]
     #[inline]
     fn ld(v: &V) -> __m256d {
         // SAFETY: `v.0` holds four f64.
@@ -1186,7 +1200,7 @@ fn node_block_avx2<const BELOW: bool, const ABOVE: bool>(
     }
     // Lanes [p3, c0, c1, c2]: zone i − 1 of each lane, from this block `c` and the
     // previous one `p`.
-    #[target_feature(enable = "avx2")]
+    #[target_feature(enable = "avx2,fma")]
     #[inline]
     fn before(p: &V, c: &V) -> __m256d {
         _mm256_blend_pd::<0b0001>(
@@ -1468,8 +1482,8 @@ mod tests {
             let want = h.fine();
             rejected += usize::from(!want);
             #[cfg(target_arch = "x86_64")]
-            if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the processor has AVX2 (checked just above).
+            if crate::solver::lanes::avx2_fma() {
+                // SAFETY: the processor has AVX2 and FMA (checked just above).
                 assert_eq!(unsafe { h.fine_avx2() }, want);
             }
         }

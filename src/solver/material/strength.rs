@@ -718,12 +718,16 @@ pub fn return_map_in<W: Lanes>(
     for it in 1..=MAX_RETURN_ITERATIONS {
         // Residual f and its first two derivatives in ξ.
         let g3dep = g3 * dep;
-        let (r_jc, dr_jc) = (seq - g3dep - h * (c_jc * xi + 1.0), -g3dep - h * c_jc);
+        let mh = -h;
+        let (r_jc, dr_jc) = (
+            mh.mul_add(c_jc.mul_add(xi, W::splat(1.0)), seq - g3dep),
+            mh.mul_add(c_jc, -g3dep),
+        );
         let (r, dr, d2r) = if any_csn {
             let q = (inv_p * xi).exp();
             let hq = h * q;
-            let (r_cs, dr_cs) = (seq - g3dep - (h + hq), -g3dep - inv_p * hq);
-            let d2r_cs = -g3dep - inv_p * inv_p * hq;
+            let (r_cs, dr_cs) = (seq - g3dep - (h + hq), (-inv_p).mul_add(hq, -g3dep));
+            let d2r_cs = (-(inv_p * inv_p)).mul_add(hq, -g3dep);
             (
                 W::select(jc, r_jc, r_cs),
                 W::select(jc, dr_jc, dr_cs),
@@ -736,7 +740,7 @@ pub fn return_map_in<W: Lanes>(
         // Newton's step far from the root, Halley's near it.
         let newton_step = r / dr;
         let near = newton_step.abs().lt(W::splat(HALLEY_NEAR));
-        let halley_step = r * 2.0 * dr / (dr * 2.0 * dr - r * d2r);
+        let halley_step = r * 2.0 * dr / (dr * 2.0).mul_add(dr, -(r * d2r));
         let step = W::select(near, halley_step, newton_step);
         let xi_next = xi - step;
         let last_n = newton_step.abs().lt(W::splat(FINAL_STEP));
@@ -745,7 +749,12 @@ pub fn return_map_in<W: Lanes>(
         // After the last step the error is far below `tol` (quadratic or cubic
         // convergence); e^−step to third order is exact to rounding there.
         let one = W::splat(1.0);
-        let ratio_last = ratio * (one - step * (one - step * (W::splat(0.5) - step * (1.0 / 6.0))));
+        let ms = -step;
+        let ratio_last = ratio
+            * ms.mul_add(
+                ms.mul_add(ms.mul_add(W::splat(1.0 / 6.0), W::splat(0.5)), one),
+                one,
+            );
         let dep_last = (scale * ratio_last).min(hi);
         let done_small = W::and(live, small);
         let done_last = W::and(W::and(live, W::not(small)), last);
@@ -993,7 +1002,7 @@ mod tests {
                 let lanes = return_map_lanes(&each(|k| &rc[k]), false, active, trial);
                 // The AVX lanes give the same bits.
                 #[cfg(target_arch = "x86_64")]
-                if std::arch::is_x86_feature_detected!("avx2") {
+                if crate::solver::lanes::avx2_fma() {
                     let y = return_map_in::<crate::solver::lanes::avx::Y>(
                         &each(|k| &rc[k]),
                         false,

@@ -446,108 +446,111 @@ fn run(
     };
     let mut base_prev = f64::INFINITY;
     let mut steps = 0usize;
-    loop {
-        // Events at the current time, and the next event after it.
-        let tol = 1e-9 * interval;
-        let out_now = (t - k_out as f64 * interval).abs() <= tol;
-        let snap_now = snaps_t.get(k_snap).is_some_and(|&ts| (t - ts).abs() <= tol);
-        let finished = t >= end_time - tol;
-        let t_out = (k_out + usize::from(out_now)) as f64 * interval;
-        let t_snap = snaps_t
-            .get(k_snap + usize::from(snap_now))
-            .copied()
-            .unwrap_or(f64::INFINITY);
-        let t_event = t_out.min(t_snap).min(end_time);
-        let base = dt_cfl.min(1.2 * base_prev);
-        base_prev = base;
-        let rem = t_event - t;
-        let dt = if finished {
-            0.0
-        } else if rem <= base {
-            rem
-        } else if rem < 2.0 * base {
-            0.5 * rem
-        } else {
-            base
-        };
-        s.next = dt;
-        let landing = !finished && rem <= base;
+    // The steps, swept by a team of `threads` threads (see `sweep::Team`).
+    sweep::with_team(threads, |team| {
+        loop {
+            // Events at the current time, and the next event after it.
+            let tol = 1e-9 * interval;
+            let out_now = (t - k_out as f64 * interval).abs() <= tol;
+            let snap_now = snaps_t.get(k_snap).is_some_and(|&ts| (t - ts).abs() <= tol);
+            let finished = t >= end_time - tol;
+            let t_out = (k_out + usize::from(out_now)) as f64 * interval;
+            let t_snap = snaps_t
+                .get(k_snap + usize::from(snap_now))
+                .copied()
+                .unwrap_or(f64::INFINITY);
+            let t_event = t_out.min(t_snap).min(end_time);
+            let base = dt_cfl.min(1.2 * base_prev);
+            base_prev = base;
+            let rem = t_event - t;
+            let dt = if finished {
+                0.0
+            } else if rem <= base {
+                rem
+            } else if rem < 2.0 * base {
+                0.5 * rem
+            } else {
+                base
+            };
+            s.next = dt;
+            let landing = !finished && rem <= base;
 
-        // Outputs at t need the zones' state at t, which the sweep advances: keep it.
-        let internal_t = if out_now { internal_energy(&mesh) } else { 0.0 };
-        let mut snap_mesh = snap_now.then(|| mesh.clone());
+            // Outputs at t need the zones' state at t, which the sweep advances: keep it.
+            let internal_t = if out_now { internal_energy(&mesh) } else { 0.0 };
+            let mut snap_mesh = snap_now.then(|| mesh.clone());
 
-        // Node update (momentum) and, unless finished, the zone update (stress,
-        // energy, forces) with the stable step, in one sweep (see `sweep`).
-        let swept = sweep::sweep(&mut mesh, &starts, s, !finished, &zmats, &ph);
-        let rate = match swept {
-            Ok((lost, rate)) => {
-                contact_lost += lost;
-                Some(rate)
-            }
-            Err((i, jz, f)) => {
-                let mat = &mats[mesh.zones.get(jz, i).mat as usize].name;
-                let (part, row) = if jz < nyf {
-                    ("flyer", jz)
-                } else {
-                    ("target", jz - nyf)
-                };
-                failure = Some(Error::SimulationFailed {
-                    column: i,
-                    row,
-                    part: part.to_string(),
-                    time_s: t + dt,
-                    material: mat.clone(),
-                    reason: f.describe().to_string(),
-                });
-                None
-            }
-        };
+            // Node update (momentum) and, unless finished, the zone update (stress,
+            // energy, forces) with the stable step, in one sweep (see `sweep`).
+            let swept = sweep::sweep(&mut mesh, &starts, s, !finished, &zmats, &ph, team);
+            let rate = match swept {
+                Ok((lost, rate)) => {
+                    contact_lost += lost;
+                    Some(rate)
+                }
+                Err((i, jz, f)) => {
+                    let mat = &mats[mesh.zones.get(jz, i).mat as usize].name;
+                    let (part, row) = if jz < nyf {
+                        ("flyer", jz)
+                    } else {
+                        ("target", jz - nyf)
+                    };
+                    failure = Some(Error::SimulationFailed {
+                        column: i,
+                        row,
+                        part: part.to_string(),
+                        time_s: t + dt,
+                        material: mat.clone(),
+                        reason: f.describe().to_string(),
+                    });
+                    None
+                }
+            };
 
-        // Outputs at t (node velocities centred at t, positions x^n = x^{n+1} − v dt).
-        if out_now {
-            times.push(t);
-            let mut sum = 0.0;
-            for i in 0..n_fs {
-                let n = &mesh.nodes[fs_row * ncols + i];
-                let xn = n.x - n.vx * s.next;
-                let yn = n.y - n.vy * s.next;
-                fs_data.extend_from_slice(&[n.vcy, n.vcx, yn - surface_y0, xn - surface_x0[i]]);
-                sum += fs_weights[i] * n.vcy;
+            // Outputs at t (node velocities centred at t, positions x^n = x^{n+1} − v dt).
+            if out_now {
+                times.push(t);
+                let mut sum = 0.0;
+                for i in 0..n_fs {
+                    let n = &mesh.nodes[fs_row * ncols + i];
+                    let xn = n.x - n.vx * s.next;
+                    let yn = n.y - n.vy * s.next;
+                    fs_data.extend_from_slice(&[n.vcy, n.vcx, yn - surface_y0, xn - surface_x0[i]]);
+                    sum += fs_weights[i] * n.vcy;
+                }
+                ufs.push(sum / wsum);
+                let (kinetic, _) = kinetic_and_momentum(&mesh);
+                if e0.kinetic > 0.0 {
+                    let drift = (kinetic + internal_t + contact_lost - e0.kinetic) / e0.kinetic;
+                    max_drift = max_drift.max(drift.abs());
+                }
+                k_out += 1;
             }
-            ufs.push(sum / wsum);
-            let (kinetic, _) = kinetic_and_momentum(&mesh);
-            if e0.kinetic > 0.0 {
-                let drift = (kinetic + internal_t + contact_lost - e0.kinetic) / e0.kinetic;
-                max_drift = max_drift.max(drift.abs());
+            if let Some(sm) = snap_mesh.as_mut() {
+                sm.nodes.copy_from_slice(&mesh.nodes);
+                snapshots.push(output::snapshot(sm, t, s.next));
+                k_snap += 1;
             }
-            k_out += 1;
+            let Some(rate) = rate else { break };
+            if finished {
+                break;
+            }
+            dt_cfl = ph.cfl / rate;
+            s.prev = dt;
+            t = if landing { t_event } else { t + dt };
+            steps += 1;
+            if steps % 50 == 0 {
+                pb.set_position((t / end_time * 1000.0) as u64);
+                pb.set_message(format!("t = {:.3} µs", t * 1e6));
+            }
+            if !(dt_cfl > 0.0 && dt_cfl.is_finite()) {
+                failure = Some(Error::invalid(
+                    "solver time step",
+                    format!("collapsed to {dt_cfl} s at t = {t} s"),
+                ));
+                break;
+            }
         }
-        if let Some(sm) = snap_mesh.as_mut() {
-            sm.nodes.copy_from_slice(&mesh.nodes);
-            snapshots.push(output::snapshot(sm, t, s.next));
-            k_snap += 1;
-        }
-        let Some(rate) = rate else { break };
-        if finished {
-            break;
-        }
-        dt_cfl = ph.cfl / rate;
-        s.prev = dt;
-        t = if landing { t_event } else { t + dt };
-        steps += 1;
-        if steps % 50 == 0 {
-            pb.set_position((t / end_time * 1000.0) as u64);
-            pb.set_message(format!("t = {:.3} µs", t * 1e6));
-        }
-        if !(dt_cfl > 0.0 && dt_cfl.is_finite()) {
-            failure = Some(Error::invalid(
-                "solver time step",
-                format!("collapsed to {dt_cfl} s at t = {t} s"),
-            ));
-            break;
-        }
-    }
+    });
     pb.finish_and_clear();
 
     let ef = energies(&mesh);

@@ -15,16 +15,14 @@
 //! advanced from step-`n` forces, because neither zone row beside it is updated before
 //! it is done. The interface unit is always a block start, so its bonding logic (which
 //! carries state across the row) runs in one piece. Blocks are small (about eight per
-//! thread) and taken one at a time, so the threads finish a step together, and a step
-//! is one parallel region.
+//! thread) and claimed one at a time by the run's [`Team`] of threads, so the threads
+//! finish a step together; between steps the helpers wait by spinning, not sleeping.
 //!
 //! Every node and zone gets exactly the inputs and operations of the two-pass update,
 //! so results do not depend on the block partition or the number of threads.
 
 use std::cell::UnsafeCell;
-use std::sync::atomic::{AtomicU8, Ordering};
-
-use rayon::prelude::*;
+use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, AtomicU8, AtomicUsize, Ordering};
 
 use super::boundary;
 use super::mesh::{Layout, Mesh, Node, Zone4};
@@ -249,6 +247,182 @@ impl Block<'_> {
     }
 }
 
+/// One step's blocks, shared with the team while the step runs.
+struct StepWork<'a> {
+    /// Each touched only by the thread that claimed it.
+    blocks: Vec<UnsafeCell<Block<'a>>>,
+    /// Each written only by the thread that claimed its block.
+    results: Vec<UnsafeCell<BlockResult>>,
+    shared: Vec<SharedUnit>,
+    l: Layout,
+    zr: ZoneRows,
+    s: Steps,
+    zones_too: bool,
+    mats: &'a [ZoneMaterial],
+    ph: &'a Physics,
+}
+
+type BlockResult = Result<f64, (usize, usize, ZoneFailure)>;
+
+// SAFETY: a block and its result are touched by the one thread that claimed the block
+// (the claim is an atomic increment), the shared units and zone rows by their own
+// rules.
+unsafe impl Sync for StepWork<'_> {}
+
+impl StepWork<'_> {
+    /// Sweep block `b`.
+    ///
+    /// # Safety
+    /// Only the thread that claimed `b`, once.
+    unsafe fn sweep(&self, b: usize) {
+        // SAFETY: the caller's claim makes this the only access to block `b` and its
+        // result.
+        let (blk, out) = unsafe { (&mut *self.blocks[b].get(), &mut *self.results[b].get()) };
+        *out = blk.sweep(
+            &self.l,
+            &self.zr,
+            &self.shared[b],
+            self.shared.get(b + 1),
+            self.s,
+            self.zones_too,
+            self.mats,
+            self.ph,
+        );
+    }
+}
+
+/// The threads that sweep the steps of a run: the caller and `threads − 1` helpers,
+/// which stay in `Team::help` for the whole run and wait for each step by spinning.
+///
+/// A step's blocks are claimed one at a time from one atomic word (the step's number,
+/// its block count and the next block), so a helper late for a step can claim nothing
+/// of it, and finished when every block is done. rayon's fork–join had cost ~50 µs a
+/// step on a virtual machine: the caller, out of work before the last block ended, slept,
+/// and waking it took that long. Which thread sweeps which block changes no result.
+pub struct Team {
+    /// `step << 32 | blocks << 16 | next`.
+    claim: AtomicU64,
+    /// Blocks finished in the current step.
+    done: AtomicUsize,
+    /// The current step's [`StepWork`], valid while a block of it is unfinished.
+    work: AtomicPtr<()>,
+    /// The run is over: helpers return.
+    stop: AtomicBool,
+}
+
+/// Spin this many times before yielding the processor in a wait.
+const SPINS: u32 = 1 << 14;
+
+/// Wait until `ready()`, spinning first.
+#[inline]
+fn wait_until(mut ready: impl FnMut() -> bool) {
+    let mut spins = 0u32;
+    while !ready() {
+        if spins < SPINS {
+            std::hint::spin_loop();
+            spins += 1;
+        } else {
+            std::thread::yield_now();
+        }
+    }
+}
+
+impl Team {
+    /// A team with no step posted.
+    fn new() -> Team {
+        Team {
+            claim: AtomicU64::new(0),
+            done: AtomicUsize::new(0),
+            work: AtomicPtr::new(std::ptr::null_mut()),
+            stop: AtomicBool::new(false),
+        }
+    }
+
+    /// Claim and sweep blocks of the step in `word` until none is left.
+    fn take(&self, mut word: u64) {
+        loop {
+            let (n, next) = ((word >> 16) & 0xffff, word & 0xffff);
+            if next >= n {
+                return;
+            }
+            match self.claim.compare_exchange_weak(
+                word,
+                word + 1,
+                Ordering::Acquire,
+                Ordering::Acquire,
+            ) {
+                Ok(_) => {
+                    let work = self.work.load(Ordering::Acquire).cast::<StepWork>();
+                    // SAFETY: the claimed block is unfinished, so the step's work is
+                    // alive (`run` waits for every block), and the claim is this
+                    // thread's alone.
+                    unsafe { (*work).sweep(next as usize) };
+                    self.done.fetch_add(1, Ordering::Release);
+                    word += 1;
+                }
+                Err(now) => {
+                    if now >> 32 != word >> 32 {
+                        return;
+                    }
+                    word = now;
+                }
+            }
+        }
+    }
+
+    /// A helper's life: take part in every step until the run is over.
+    fn help(&self) {
+        let mut seen = self.claim.load(Ordering::Acquire) >> 32;
+        loop {
+            let mut word = 0;
+            wait_until(|| {
+                word = self.claim.load(Ordering::Acquire);
+                word >> 32 != seen || self.stop.load(Ordering::Acquire)
+            });
+            if self.stop.load(Ordering::Acquire) {
+                return;
+            }
+            seen = word >> 32;
+            self.take(word);
+        }
+    }
+
+    /// Sweep every block of `work` with the team; returns when all are done.
+    fn run(&self, work: &StepWork) {
+        let n = work.blocks.len() as u64;
+        assert!(n < 1 << 16, "too many row blocks");
+        let step = (self.claim.load(Ordering::Relaxed) >> 32) + 1;
+        self.done.store(0, Ordering::Relaxed);
+        self.work.store(
+            std::ptr::from_ref(work).cast_mut().cast(),
+            Ordering::Release,
+        );
+        let word = (step << 32) | (n << 16);
+        self.claim.store(word, Ordering::Release);
+        self.take(word);
+        wait_until(|| self.done.load(Ordering::Acquire) == n as usize);
+    }
+}
+
+/// Run `f` with a team of `threads` threads (helpers from the current rayon pool);
+/// the helpers return when `f` does (or unwinds).
+pub fn with_team<R: Send>(threads: usize, f: impl FnOnce(&Team) -> R + Send) -> R {
+    let team = Team::new();
+    struct Stop<'a>(&'a Team);
+    impl Drop for Stop<'_> {
+        fn drop(&mut self) {
+            self.0.stop.store(true, Ordering::Release);
+        }
+    }
+    rayon::scope(|sc| {
+        for _ in 1..threads.max(1) {
+            sc.spawn(|_| team.help());
+        }
+        let _stop = Stop(&team);
+        f(&team)
+    })
+}
+
 /// One step: advance every node unit with the step-`n` forces and, if `zones_too`,
 /// update every zone over `s.next`. Returns the kinetic energy dissipated at the
 /// interface and the largest zone signal rate (0 without zones), or the column, zone
@@ -260,6 +434,7 @@ pub fn sweep(
     zones_too: bool,
     mats: &[ZoneMaterial],
     ph: &Physics,
+    team: &Team,
 ) -> Result<(f64, f64), (usize, usize, ZoneFailure)> {
     let l = mesh.layout;
     let (ncols, nz) = (l.ncols(), l.nzrows());
@@ -310,25 +485,27 @@ pub fn sweep(
         nodes_rest = rest;
     }
 
-    let rate = blocks
-        .par_iter_mut()
-        .enumerate()
-        .with_max_len(1)
-        .map(|(b, blk)| {
-            blk.sweep(
-                &l,
-                &zr,
-                &shared[b],
-                shared.get(b + 1),
-                s,
-                zones_too,
-                mats,
-                ph,
-            )
-        })
-        .try_reduce(|| 0.0, |a, b| Ok(a.max(b)))?;
+    let work = StepWork {
+        blocks: blocks.into_iter().map(UnsafeCell::new).collect(),
+        results: (0..starts.len())
+            .map(|_| UnsafeCell::new(Ok(0.0)))
+            .collect(),
+        shared,
+        l,
+        zr,
+        s,
+        zones_too,
+        mats,
+        ph,
+    };
+    team.run(&work);
+    // The first failing block (in mesh order), else the largest rate.
+    let mut rate = 0.0f64;
+    for r in work.results {
+        rate = rate.max(r.into_inner()?);
+    }
     // Every unit is `DONE` (each block advanced or waited for its own start).
-    let lost = shared.iter_mut().map(|u| *u.lost.get_mut()).sum();
+    let lost = work.shared.into_iter().map(|u| u.lost.into_inner()).sum();
     Ok((lost, rate))
 }
 
@@ -368,11 +545,14 @@ mod tests {
             prev: 0.0,
             next: 0.0,
         };
-        for _ in 0..40 {
-            s.next = ph.cfl / rate;
-            rate = sweep(&mut mesh, starts, s, true, &zm, &ph).unwrap().1;
-            s.prev = s.next;
-        }
+        // A team of the pool's threads (one outside a pool of two).
+        with_team(rayon::current_num_threads(), |team| {
+            for _ in 0..40 {
+                s.next = ph.cfl / rate;
+                rate = sweep(&mut mesh, starts, s, true, &zm, &ph, team).unwrap().1;
+                s.prev = s.next;
+            }
+        });
         mesh
     }
 

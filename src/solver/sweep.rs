@@ -353,11 +353,13 @@ impl Team {
             ) {
                 Ok(_) => {
                     let work = self.work.load(Ordering::Acquire).cast::<StepWork>();
+                    // Counted done even if the block panics (the panic then reaches
+                    // the caller through the scope, and nobody waits forever).
+                    let _done = Done(&self.done);
                     // SAFETY: the claimed block is unfinished, so the step's work is
-                    // alive (`run` waits for every block), and the claim is this
-                    // thread's alone.
+                    // alive (`run` waits for every block, also when unwinding), and
+                    // the claim is this thread's alone.
                     unsafe { (*work).sweep(next as usize) };
-                    self.done.fetch_add(1, Ordering::Release);
                     word += 1;
                 }
                 Err(now) => {
@@ -399,8 +401,27 @@ impl Team {
         );
         let word = (step << 32) | (n << 16);
         self.claim.store(word, Ordering::Release);
+        // Every block done before `work` may go, also when this thread unwinds.
+        let _all_done = AllDone(&self.done, n as usize);
         self.take(word);
-        wait_until(|| self.done.load(Ordering::Acquire) == n as usize);
+    }
+}
+
+/// Counts a claimed block done when dropped.
+struct Done<'a>(&'a AtomicUsize);
+
+impl Drop for Done<'_> {
+    fn drop(&mut self) {
+        self.0.fetch_add(1, Ordering::Release);
+    }
+}
+
+/// Waits, when dropped, until `n` blocks are done.
+struct AllDone<'a>(&'a AtomicUsize, usize);
+
+impl Drop for AllDone<'_> {
+    fn drop(&mut self) {
+        wait_until(|| self.0.load(Ordering::Acquire) == self.1);
     }
 }
 

@@ -317,26 +317,6 @@ impl Zones {
     pub fn blocks_mut(&mut self) -> &mut [Zone4] {
         &mut self.blocks
     }
-
-    /// `f(block, lane)` summed over each row's zones in order, then over the rows in
-    /// order; in parallel over rows when the pool has more than one thread (the same
-    /// arithmetic either way).
-    pub fn sum_rows(&self, f: impl Fn(&Zone4, usize) -> f64 + Sync + Send) -> f64 {
-        use rayon::prelude::*;
-        let nx = self.nx;
-        let row = |blocks: &[Zone4]| -> f64 {
-            (0..nx)
-                .map(|i| f(&blocks[i / LANES], i % LANES))
-                .sum::<f64>()
-        };
-        let nb = self.nb.max(1);
-        let rows: Vec<f64> = if rayon::current_num_threads() > 1 {
-            self.blocks.par_chunks(nb).map(row).collect()
-        } else {
-            self.blocks.chunks(nb).map(row).collect()
-        };
-        rows.iter().sum()
-    }
 }
 
 /// Index layout of the mesh (see the module docs); `Copy` so kernels can hold it while

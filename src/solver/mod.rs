@@ -39,6 +39,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::{Error, Result};
+use lanes::LANES;
 use material::{Material, StrengthModel};
 use mesh::Mesh;
 use scene::LateralBoundary;
@@ -196,11 +197,11 @@ struct Energies {
 /// Kinetic energy and y momentum of the nodes (time-centred velocities; a periodic
 /// mesh's image column is not counted). Rows are summed in parallel, then in order, so
 /// the sums do not depend on the thread count.
-fn kinetic_and_momentum(mesh: &Mesh) -> (f64, f64) {
+fn kinetic_and_momentum(mesh: &Mesh, team: Option<&sweep::Team>) -> (f64, f64) {
     let l = mesh.layout;
     let ncols = l.ncols();
     let last = if l.periodic { l.nx } else { ncols };
-    let rows = by_rows(&mesh.nodes, ncols, |row| {
+    let rows = by_rows(&mesh.nodes, ncols, team, |row| {
         row[..last].iter().fold((0.0, 0.0), |(k, p), n| {
             (
                 k + 0.5 * n.mass * (n.vcx * n.vcx + n.vcy * n.vcy),
@@ -212,31 +213,50 @@ fn kinetic_and_momentum(mesh: &Mesh) -> (f64, f64) {
         .fold((0.0, 0.0), |(k, p), &(kr, pr)| (k + kr, p + pr))
 }
 
-/// `f` of each row of `items` (rows of `len`), in parallel when the pool has more than
-/// one thread (the same arithmetic either way).
-fn by_rows<T: Sync, R: Send>(
+/// `f` of each row of `items` (rows of `len`), by the run's team when there is one,
+/// else in parallel when the pool has more than one thread (the same arithmetic each
+/// way).
+fn by_rows<T: Sync, R: Send + Sync>(
     items: &[T],
     len: usize,
+    team: Option<&sweep::Team>,
     f: impl Fn(&[T]) -> R + Sync + Send,
 ) -> Vec<R> {
-    if rayon::current_num_threads() > 1 {
-        items.par_chunks(len).map(f).collect()
-    } else {
-        items.chunks(len).map(f).collect()
+    let len = len.max(1);
+    match team {
+        Some(t) => t.map(items.len().div_ceil(len), |r| {
+            f(&items[r * len..((r + 1) * len).min(items.len())])
+        }),
+        None if rayon::current_num_threads() > 1 => items.par_chunks(len).map(f).collect(),
+        None => items.chunks(len).map(f).collect(),
     }
 }
 
 /// Internal energy of the zones (J per unit depth), by rows as
 /// [`kinetic_and_momentum`].
-fn internal_energy(mesh: &Mesh) -> f64 {
-    mesh.zones.sum_rows(|b, k| b.mass.0[k] * b.e.0[k])
+fn internal_energy(mesh: &Mesh, team: Option<&sweep::Team>) -> f64 {
+    let nx = mesh.zones.nx();
+    let rows = by_rows(
+        mesh.zones.blocks(),
+        mesh.zones.blocks_per_row(),
+        team,
+        |blocks| {
+            (0..nx)
+                .map(|i| {
+                    let b = &blocks[i / LANES];
+                    b.mass.0[i % LANES] * b.e.0[i % LANES]
+                })
+                .sum::<f64>()
+        },
+    );
+    rows.iter().sum()
 }
 
 fn energies(mesh: &Mesh) -> Energies {
-    let (kinetic, momentum) = kinetic_and_momentum(mesh);
+    let (kinetic, momentum) = kinetic_and_momentum(mesh, None);
     Energies {
         kinetic,
-        internal: internal_energy(mesh),
+        internal: internal_energy(mesh, None),
         momentum,
     }
 }
@@ -476,7 +496,11 @@ fn run(
             let landing = !finished && rem <= base;
 
             // Outputs at t need the zones' state at t, which the sweep advances: keep it.
-            let internal_t = if out_now { internal_energy(&mesh) } else { 0.0 };
+            let internal_t = if out_now {
+                internal_energy(&mesh, Some(team))
+            } else {
+                0.0
+            };
             let mut snap_mesh = snap_now.then(|| mesh.clone());
 
             // Node update (momentum) and, unless finished, the zone update (stress,
@@ -518,7 +542,7 @@ fn run(
                     sum += fs_weights[i] * n.vcy;
                 }
                 ufs.push(sum / wsum);
-                let (kinetic, _) = kinetic_and_momentum(&mesh);
+                let (kinetic, _) = kinetic_and_momentum(&mesh, Some(team));
                 if e0.kinetic > 0.0 {
                     let drift = (kinetic + internal_t + contact_lost - e0.kinetic) / e0.kinetic;
                     max_drift = max_drift.max(drift.abs());

@@ -22,7 +22,7 @@
 //! so results do not depend on the block partition or the number of threads.
 
 use std::cell::UnsafeCell;
-use std::sync::atomic::{AtomicBool, AtomicPtr, AtomicU64, AtomicU8, AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicU64, AtomicU8, AtomicUsize, Ordering};
 
 use super::boundary;
 use super::mesh::{Layout, Mesh, Node, Zone4};
@@ -302,13 +302,19 @@ impl StepWork<'_> {
 pub struct Team {
     /// `step << 32 | blocks << 16 | next`.
     claim: AtomicU64,
-    /// Blocks finished in the current step.
+    /// Items finished in the current job.
     done: AtomicUsize,
-    /// The current step's [`StepWork`], valid while a block of it is unfinished.
-    work: AtomicPtr<()>,
+    /// The current job, called with each claimed item: written before the job is
+    /// posted, read after a claim (and so valid: the job waits for all its items).
+    job: UnsafeCell<Option<&'static (dyn Fn(usize) + Sync)>>,
     /// The run is over: helpers return.
     stop: AtomicBool,
 }
+
+// SAFETY: `job` is written by the posting thread only while no item of any job is
+// unfinished, and read only by a thread holding a claim of the posted job (the claim's
+// acquire pairs with the posting's release); the rest is atomic.
+unsafe impl Sync for Team {}
 
 /// Spin this many times before yielding the processor in a wait.
 const SPINS: u32 = 1 << 14;
@@ -333,7 +339,7 @@ impl Team {
         Team {
             claim: AtomicU64::new(0),
             done: AtomicUsize::new(0),
-            work: AtomicPtr::new(std::ptr::null_mut()),
+            job: UnsafeCell::new(None),
             stop: AtomicBool::new(false),
         }
     }
@@ -352,14 +358,13 @@ impl Team {
                 Ordering::Acquire,
             ) {
                 Ok(_) => {
-                    let work = self.work.load(Ordering::Acquire).cast::<StepWork>();
-                    // Counted done even if the block panics (the panic then reaches
-                    // the caller through the scope, and nobody waits forever).
+                    // Counted done even if the item panics (the panic then reaches the
+                    // caller through the scope, and nobody waits forever).
                     let _done = Done(&self.done);
-                    // SAFETY: the claimed block is unfinished, so the step's work is
-                    // alive (`run` waits for every block, also when unwinding), and
-                    // the claim is this thread's alone.
-                    unsafe { (*work).sweep(next as usize) };
+                    // SAFETY: this thread holds a claim of the posted job (see `job`).
+                    if let Some(job) = unsafe { *self.job.get() } {
+                        job(next as usize);
+                    }
                     word += 1;
                 }
                 Err(now) => {
@@ -389,21 +394,41 @@ impl Team {
         }
     }
 
-    /// Sweep every block of `work` with the team; returns when all are done.
-    fn run(&self, work: &StepWork) {
-        let n = work.blocks.len() as u64;
-        assert!(n < 1 << 16, "too many row blocks");
+    /// `f(i)` for every `i < n`, each once, by the team (the caller and the helpers);
+    /// returns when all are done. Only the team's caller may post jobs.
+    pub fn for_each(&self, n: usize, f: &(dyn Fn(usize) + Sync)) {
+        assert!(n < 1 << 16, "too many items for a team job");
         let step = (self.claim.load(Ordering::Relaxed) >> 32) + 1;
         self.done.store(0, Ordering::Relaxed);
-        self.work.store(
-            std::ptr::from_ref(work).cast_mut().cast(),
-            Ordering::Release,
-        );
-        let word = (step << 32) | (n << 16);
+        // SAFETY: no item of an earlier job is unfinished (each job waits for all of
+        // its items), so nobody reads `job` now. The lifetime is this call's: every
+        // claim of the job is finished before it returns, also when unwinding.
+        unsafe {
+            *self.job.get() = Some(std::mem::transmute::<
+                &(dyn Fn(usize) + Sync),
+                &'static (dyn Fn(usize) + Sync),
+            >(f));
+        }
+        let word = (step << 32) | ((n as u64) << 16);
         self.claim.store(word, Ordering::Release);
-        // Every block done before `work` may go, also when this thread unwinds.
-        let _all_done = AllDone(&self.done, n as usize);
+        let _all_done = AllDone(&self.done, n);
         self.take(word);
+    }
+
+    /// `f(i)` for every `i < n` by the team, in order of `i`.
+    pub fn map<T: Send + Sync>(&self, n: usize, f: impl Fn(usize) -> T + Sync) -> Vec<T> {
+        let slots: Vec<std::sync::OnceLock<T>> =
+            (0..n).map(|_| std::sync::OnceLock::new()).collect();
+        self.for_each(n, &|i| {
+            let _ = slots[i].set(f(i));
+        });
+        slots
+            .into_iter()
+            .map(|s| match s.into_inner() {
+                Some(v) => v,
+                None => unreachable!("every item of a team job is done"),
+            })
+            .collect()
     }
 }
 
@@ -519,7 +544,8 @@ pub fn sweep(
         mats,
         ph,
     };
-    team.run(&work);
+    // SAFETY: the team calls each block index once.
+    team.for_each(work.blocks.len(), &|b| unsafe { work.sweep(b) });
     // The first failing block (in mesh order), else the largest rate.
     let mut rate = 0.0f64;
     for r in work.results {
@@ -575,6 +601,32 @@ mod tests {
             }
         });
         mesh
+    }
+
+    #[test]
+    fn a_team_does_each_item_of_each_job_once() {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(2)
+            .build()
+            .unwrap();
+        let counts: Vec<AtomicUsize> = (0..600).map(|_| AtomicUsize::new(0)).collect();
+        pool.install(|| {
+            with_team(2, |team| {
+                // Many short jobs of every size (0 and 1 among them), back to back.
+                for job in 0..400usize {
+                    let n = job % 600;
+                    let v = team.map(n, |i| i * i + job);
+                    assert_eq!(v, (0..n).map(|i| i * i + job).collect::<Vec<_>>());
+                    team.for_each(n, &|i| {
+                        counts[i].fetch_add(1, Ordering::Relaxed);
+                    });
+                }
+            })
+        });
+        // Item i is in the jobs whose size exceeds it: those with job % 600 > i.
+        for (i, c) in counts.iter().enumerate() {
+            assert_eq!(c.load(Ordering::Relaxed), 400usize.saturating_sub(i + 1), "{i}");
+        }
     }
 
     #[test]

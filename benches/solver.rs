@@ -7,25 +7,8 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use shockdic::solver::scene::Scene;
 use shockdic::solver::{simulate, RunOptions};
 
-const SCENE: &str = r#"
-[impact]
-flyer = "Al"
-flyer_thickness_m = 1.0e-3
-velocity_mps = 499.2
-[target]
-material = "PMMA"
-thickness_m = 2.0e-3
-width_m = 4.0e-3
-[target.inclusions]
-material = "SLG"
-diameter_m = 1e-3
-volume_fraction = 0.23
-seed = 3
-[solver]
-cell_m = 20e-6
-end_time_s = 0.3e-6
-output_interval_s = 1e-8
-"#;
+/// The benchmark scene, shared with `shockdic bench`.
+const SCENE: &str = include_str!("../synthetic/bench.toml");
 
 fn grind(c: &mut Criterion) {
     let scene = Scene::from_toml_str(SCENE).expect("scene");

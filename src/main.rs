@@ -73,6 +73,9 @@ enum Command {
     /// Run the 2-D shock solver on a scene file (plate impact) and write the free-surface
     /// record, snapshots and a summary.
     Simulate(SimulateArgs),
+    /// Grind time of the shock solver: one-thread and parallel runs of a scene,
+    /// interleaved in pairs (the speed-up is the median of the pairs' ratios).
+    Bench(BenchArgs),
     /// Subset DIC of a deformed frame against a reference frame (IC-GN, ZNSSD, B-spline).
     ///
     /// Writes a CSV with header x,y,u,v,cc,status,sigma_u,sigma_v,du_dx,du_dy,dv_dx,dv_dy,iterations
@@ -342,6 +345,70 @@ fn simulate(a: SimulateArgs, quiet: bool) -> anyhow::Result<()> {
 }
 
 #[derive(clap::Args)]
+struct BenchArgs {
+    /// Scene file (TOML); default: the benchmark scene of `cargo bench --bench solver`
+    /// (`synthetic/bench.toml`).
+    scene: Option<PathBuf>,
+    /// Pairs of runs (one thread, then `--threads`, the order alternating).
+    #[arg(long, default_value_t = 10)]
+    pairs: usize,
+    /// Threads of the parallel runs.
+    #[arg(long, default_value_t = 2)]
+    threads: usize,
+    /// Print the report as one JSON object.
+    #[arg(long)]
+    json: bool,
+}
+
+fn bench(a: BenchArgs, quiet: bool) -> anyhow::Result<()> {
+    use shockdic::solver::bench;
+    let (scene, name) = match &a.scene {
+        Some(p) => (
+            shockdic::solver::scene::Scene::load(p)?,
+            p.display().to_string(),
+        ),
+        None => (
+            shockdic::solver::scene::Scene::from_toml_str(bench::DEFAULT_SCENE)?,
+            "synthetic/bench.toml (built in)".to_string(),
+        ),
+    };
+    let r = bench::bench(&scene, a.pairs, a.threads, !quiet)
+        .with_context(|| format!("bench {name}"))?;
+    if a.json {
+        println!("{}", serde_json::to_string_pretty(&r)?);
+    } else {
+        println!(
+            "{name}: {} zones x {} steps, {} pairs\n\
+             1 thread:   median {:.1} ns/zone-step, fastest {:.1}\n\
+             {} threads:  median {:.1} ns/zone-step, fastest {:.1}\n\
+             speed-up: median of pairs {:.2}x, of the fastest runs {:.2}x; results {}",
+            r.zones,
+            r.steps,
+            r.pairs,
+            r.one_thread_median_ns_per_zone_step,
+            r.one_thread_min_ns_per_zone_step,
+            r.threads,
+            r.parallel_median_ns_per_zone_step,
+            r.parallel_min_ns_per_zone_step,
+            r.speedup_median,
+            r.speedup_of_minima,
+            if r.identical_results {
+                "bit-identical"
+            } else {
+                "DIFFER between thread counts"
+            }
+        );
+    }
+    if !r.identical_results {
+        anyhow::bail!(
+            "bench {name}: the runs on 1 and {} threads differ",
+            r.threads
+        );
+    }
+    Ok(())
+}
+
+#[derive(clap::Args)]
 #[command(allow_negative_numbers = true)]
 struct ProcessArgs {
     /// Experiment folder (frames/cam0, frames/cam1, experiment.toml).
@@ -541,6 +608,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Calibrate(a) => calibrate(a, quiet),
         Command::Simulate(a) => simulate(a, quiet),
+        Command::Bench(a) => bench(a, quiet),
         Command::Synth(a) => synth(a, quiet),
         Command::Process(a) => process(a, quiet),
         Command::Correlate(a) => correlate(a, quiet),

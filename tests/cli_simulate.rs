@@ -151,3 +151,74 @@ s = 3.0
     assert!(summary["reached_time_s"].as_f64().expect("time") < 0.5e-6);
     assert!(out.join("profile.csv").exists());
 }
+
+#[test]
+fn bench_pairs_one_and_two_thread_runs() {
+    // 20 × (13 + 20) = 660 zones at 80 µm (the 1 mm flyer, 12.5 cells, rounds to 13).
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let text = SCENE
+        .replace("end_time_s = 0.9e-6", "end_time_s = 0.1e-6")
+        .replace("snapshot_times_s = [0.3e-6]", "");
+    let scene = write(tmp.path(), "scene.toml", &text);
+    let out = bin()
+        .args(["--quiet", "bench"])
+        .arg(&scene)
+        .args(["--pairs", "3", "--threads", "2", "--json"])
+        .output()
+        .expect("run");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).expect("json");
+    let f = |k: &str| r[k].as_f64().unwrap_or_else(|| panic!("key {k}"));
+    let zones = r["zones"].as_u64().expect("zones");
+    let steps = r["steps"].as_u64().expect("steps") as f64;
+    assert_eq!(zones, 20 * (13 + 20));
+    assert!(steps > 10.0, "{steps}");
+    assert_eq!(r["pairs"], 3);
+    assert_eq!(r["threads"], 2);
+    assert_eq!(r["identical_results"], true);
+    let runs = |k: &str| -> Vec<f64> {
+        r[k].as_array()
+            .expect(k)
+            .iter()
+            .map(|v| v.as_f64().expect("number"))
+            .collect()
+    };
+    let (one, par) = (runs("one_thread_run_s"), runs("parallel_run_s"));
+    assert_eq!((one.len(), par.len()), (3, 3));
+    // The summaries, by hand: medians of three are the middle values.
+    let mid = |v: &[f64]| {
+        let mut s = v.to_vec();
+        s.sort_by(f64::total_cmp);
+        s[1]
+    };
+    let per = 1e9 / (zones as f64 * steps);
+    let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * b.abs();
+    assert!(close(
+        f("one_thread_median_ns_per_zone_step"),
+        mid(&one) * per
+    ));
+    assert!(close(
+        f("parallel_median_ns_per_zone_step"),
+        mid(&par) * per
+    ));
+    let ratios: Vec<f64> = one.iter().zip(&par).map(|(a, b)| a / b).collect();
+    assert!(close(f("speedup_median"), mid(&ratios)));
+    let min = |v: &[f64]| v.iter().copied().fold(f64::INFINITY, f64::min);
+    assert!(close(f("speedup_of_minima"), min(&one) / min(&par)));
+    assert!(close(f("one_thread_min_ns_per_zone_step"), min(&one) * per));
+}
+
+#[test]
+fn bench_refuses_zero_pairs_and_one_thread() {
+    for (flag, value) in [("--pairs", "0"), ("--threads", "1")] {
+        bin()
+            .args(["--quiet", "bench", flag, value])
+            .assert()
+            .code(2)
+            .stderr(predicate::str::contains(flag));
+    }
+}

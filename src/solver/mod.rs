@@ -11,6 +11,7 @@
 //! - [`sweep`]: one fused node + zone pass per step, in parallel row blocks.
 //! - [`boundary`]: flyer–target interface, free and lateral boundaries.
 //! - [`output`]: the results written by `shockdic simulate`.
+//! - [`bench`]: the grind-time benchmark of `shockdic bench`.
 //!
 //! A homogeneous target (no inclusions) runs on a one-zone-wide periodic column — the
 //! same 2-D kernel, exact for planar impact and a few hundred times cheaper — unless
@@ -22,6 +23,7 @@
 //! not depend on its neighbours in the kernel's lanes or on the row blocks, so results
 //! are bitwise equal.
 
+pub mod bench;
 pub mod boundary;
 pub mod lanes;
 pub mod material;

@@ -625,7 +625,11 @@ mod tests {
         });
         // Item i is in the jobs whose size exceeds it: those with job % 600 > i.
         for (i, c) in counts.iter().enumerate() {
-            assert_eq!(c.load(Ordering::Relaxed), 400usize.saturating_sub(i + 1), "{i}");
+            assert_eq!(
+                c.load(Ordering::Relaxed),
+                400usize.saturating_sub(i + 1),
+                "{i}"
+            );
         }
     }
 

@@ -51,14 +51,7 @@ pub struct BenchReport {
 }
 
 fn median(v: &[f64]) -> f64 {
-    let mut s = v.to_vec();
-    s.sort_by(f64::total_cmp);
-    let n = s.len();
-    if n % 2 == 1 {
-        s[n / 2]
-    } else {
-        0.5 * (s[n / 2 - 1] + s[n / 2])
-    }
+    crate::metrics::median(&mut v.to_vec())
 }
 
 fn same_record(a: &SimulationResult, b: &SimulationResult) -> bool {

@@ -155,15 +155,7 @@ impl SharedUnit {
             unsafe { *self.lost.get() = lost };
             self.state.store(DONE, Ordering::Release);
         } else {
-            let mut spins = 0u32;
-            while self.state.load(Ordering::Acquire) != DONE {
-                if spins < 1 << 12 {
-                    std::hint::spin_loop();
-                    spins += 1;
-                } else {
-                    std::thread::yield_now();
-                }
-            }
+            wait_until(|| self.state.load(Ordering::Acquire) == DONE);
         }
         // SAFETY: `DONE`: nothing writes the rows for the rest of the sweep.
         unsafe { std::slice::from_raw_parts(self.nodes, self.len) }

@@ -29,6 +29,9 @@
 //! equation, and `tests/metrics.rs` documents the difference row by row.
 
 pub mod fit;
+pub mod rise;
+
+pub use rise::{estimate_rise, RiseEstimate};
 
 use serde::{Deserialize, Serialize};
 
@@ -235,50 +238,16 @@ pub struct ShockMetrics {
 pub fn analyze(t: &[f64], ufs: &[f64], cfg: &MetricsConfig) -> Result<ShockMetrics> {
     cfg.validate()?;
     check_profile(t, ufs)?;
-    let n = t.len();
     let plateau = find_plateau(t, ufs, &cfg.plateau)?;
     let h_level = plateau.mean_mps;
-    let p_start = t
-        .iter()
-        .position(|&ti| ti >= plateau.start_s)
-        .unwrap_or(n - 1);
 
-    let crossing = |f: f64| -> Result<(f64, usize)> {
-        let level = f * h_level;
-        let k = (0..p_start).rev().find(|&k| ufs[k] < level).ok_or_else(|| {
-            Error::invalid(
-                "profile",
-                format!(
-                    "the profile never lies below {:.0}% of the Hugoniot level ({level:.4} m/s) before the plateau: no arrival in the record",
-                    f * 100.0
-                ),
-            )
-        })?;
-        let (y0, y1) = (ufs[k], ufs[k + 1]);
-        let tc = t[k] + (level - y0) / (y1 - y0) * (t[k + 1] - t[k]);
-        Ok((tc, k))
-    };
-    let (t10, k10) = crossing(0.1)?;
-    let (t90, k90) = crossing(0.9)?;
-    if t90 < t10 {
-        return Err(Error::invalid(
-            "profile",
-            "the 90% crossing comes before the 10% crossing: the rise is not monotonic enough to define a rise time",
-        ));
-    }
-    let rise = t90 - t10;
-
-    // Baseline noise: samples well before the 10 % crossing (two samples of margin).
-    let base_end = k10.saturating_sub(2);
-    let baseline_noise = if base_end >= 3 {
-        std_dev(&ufs[..base_end])
-    } else {
-        difference_noise(ufs)
-    };
-    let slope = |k: usize| ((ufs[k + 1] - ufs[k]) / (t[k + 1] - t[k])).abs();
-    let se_h = plateau.mean_se_mps;
-    let se_t10 = (baseline_noise.powi(2) + (0.1 * se_h).powi(2)).sqrt() / slope(k10);
-    let se_t90 = (baseline_noise.powi(2) + (0.9 * se_h).powi(2)).sqrt() / slope(k90);
+    let rise_est = rise::estimate_rise(t, ufs, &plateau)?;
+    let (t10, t90, rise) = (
+        rise_est.arrival_time_s,
+        rise_est.t90_s,
+        rise_est.rise_time_s,
+    );
+    let (se_t10, baseline_noise) = (rise_est.arrival_time_se_s, rise_est.baseline_noise_mps);
 
     let transit = t10 - cfg.contact_time_s;
     if transit <= 0.0 {
@@ -305,7 +274,7 @@ pub fn analyze(t: &[f64], ufs: &[f64], cfg: &MetricsConfig) -> Result<ShockMetri
         arrival_time_se_s: se_t10,
         t90_s: t90,
         rise_time_s: rise,
-        rise_time_se_s: (se_t10 * se_t10 + se_t90 * se_t90).sqrt(),
+        rise_time_se_s: rise_est.rise_time_se_s,
         hugoniot_ufs_mps: h_level,
         up_mps: up,
         shock_velocity_mps: us,
@@ -325,7 +294,8 @@ pub fn analyze(t: &[f64], ufs: &[f64], cfg: &MetricsConfig) -> Result<ShockMetri
     })
 }
 
-fn check_profile(t: &[f64], ufs: &[f64]) -> Result<()> {
+/// Check a record: equal lengths, at least 8 samples, finite values, strictly increasing times.
+pub fn check_profile(t: &[f64], ufs: &[f64]) -> Result<()> {
     if t.len() != ufs.len() {
         return Err(Error::invalid(
             "profile",
@@ -374,11 +344,11 @@ fn check_profile(t: &[f64], ufs: &[f64]) -> Result<()> {
     Ok(())
 }
 
-fn mean(v: &[f64]) -> f64 {
+pub(crate) fn mean(v: &[f64]) -> f64 {
     v.iter().sum::<f64>() / v.len() as f64
 }
 
-fn std_dev(v: &[f64]) -> f64 {
+pub(crate) fn std_dev(v: &[f64]) -> f64 {
     let m = mean(v);
     (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len().max(2) - 1) as f64).sqrt()
 }
@@ -396,7 +366,7 @@ pub(crate) fn median(v: &mut [f64]) -> f64 {
 
 /// Robust noise level from first differences: 1.4826·MAD(Δy)/√2 (insensitive to the few
 /// large differences of the rise).
-fn difference_noise(y: &[f64]) -> f64 {
+pub(crate) fn difference_noise(y: &[f64]) -> f64 {
     let mut d: Vec<f64> = y.windows(2).map(|w| w[1] - w[0]).collect();
     let med = median(&mut d.clone());
     for x in d.iter_mut() {
@@ -413,7 +383,9 @@ fn slope(t: &[f64], y: &[f64]) -> f64 {
     sxy / sxx
 }
 
-fn find_plateau(t: &[f64], y: &[f64], cfg: &PlateauConfig) -> Result<Plateau> {
+/// Find the plateau (Hugoniot state) of a record, as [`PlateauConfig`] describes; an error when
+/// the record never reaches one.
+pub fn find_plateau(t: &[f64], y: &[f64], cfg: &PlateauConfig) -> Result<Plateau> {
     let n = y.len();
     // Median of 5 removes isolated spikes before the rough level and half-height crossing.
     let smooth: Vec<f64> = (0..n)

@@ -287,9 +287,22 @@ impl PointResult {
     }
 }
 
-/// Per-thread buffers of the compacted record.
+/// Points gathered together: one block reads each frame's values for its points as one
+/// contiguous run (the fields are `[frame][point]`; a point's record alone would be strided by
+/// the whole frame).
+const BLOCK: usize = 64;
+
+/// Per-thread buffers: a block of records `[point][frame]` and one compacted record.
 #[derive(Default)]
 struct Scratch {
+    block_v: Vec<f64>,
+    block_ok: Vec<bool>,
+    rec: Record,
+}
+
+/// One point's record restricted to its valid frames, and its smoothed copy.
+#[derive(Default)]
+struct Record {
     t: Vec<f64>,
     v: Vec<f64>,
     frame: Vec<usize>,
@@ -316,11 +329,36 @@ pub fn point_traces(
     let (nt, np) = (fields.frames(), fields.points());
     let min_frames = MIN_RECORD_FRAMES.max((cfg.min_valid_fraction * nt as f64).ceil() as usize);
     let level = (1.0 + cfg.overshoot_threshold) * macro_plateau_mps;
-    let results: Vec<PointResult> = (0..np)
+    let results: Vec<PointResult> = (0..np.div_ceil(BLOCK))
         .into_par_iter()
-        .map_init(Scratch::default, |sc, p| {
-            reduce_point(fields, data, p, min_frames, level, &cfg.plateau, sc)
+        .map_init(Scratch::default, |sc, b| {
+            let (p0, p1) = (b * BLOCK, ((b + 1) * BLOCK).min(np));
+            let w = p1 - p0;
+            sc.block_v.resize(w * nt, 0.0);
+            sc.block_ok.resize(w * nt, false);
+            for f in 0..nt {
+                let a = f * np + p0;
+                for j in 0..w {
+                    sc.block_v[j * nt + f] = data[a + j];
+                    sc.block_ok[j * nt + f] = fields.valid[a + j];
+                }
+            }
+            (0..w)
+                .map(|j| {
+                    let r = j * nt..(j + 1) * nt;
+                    reduce_point(
+                        &fields.t_s,
+                        &sc.block_v[r.clone()],
+                        &sc.block_ok[r],
+                        min_frames,
+                        level,
+                        &cfg.plateau,
+                        &mut sc.rec,
+                    )
+                })
+                .collect::<Vec<_>>()
         })
+        .flatten_iter()
         .collect();
 
     let mut counts = PointCounts {
@@ -423,26 +461,24 @@ pub fn point_traces(
     })
 }
 
-/// Reduce point `p`: its compacted record, overshoot, plateau, rise and shock-train test.
+/// Reduce one point's record `v` (valid where `ok`) at times `t_s`: its compacted record,
+/// overshoot, plateau, rise and shock-train test.
 fn reduce_point(
-    fields: &Fields,
-    data: &[f64],
-    p: usize,
+    t_s: &[f64],
+    v: &[f64],
+    ok: &[bool],
     min_frames: usize,
     overshoot_level: f64,
     plateau_cfg: &PlateauConfig,
-    sc: &mut Scratch,
+    sc: &mut Record,
 ) -> PointResult {
-    let (nt, np) = (fields.frames(), fields.points());
     sc.t.clear();
     sc.v.clear();
     sc.frame.clear();
-    for f in 0..nt {
-        let k = f * np + p;
-        let v = data[k];
-        if fields.valid[k] && v.is_finite() {
-            sc.t.push(fields.t_s[f]);
-            sc.v.push(v);
+    for (f, ((&t, &x), &good)) in t_s.iter().zip(v).zip(ok).enumerate() {
+        if good && x.is_finite() {
+            sc.t.push(t);
+            sc.v.push(x);
             sc.frame.push(f);
         }
     }

@@ -151,7 +151,7 @@ pub fn transverse(
             return f64::NAN;
         }
         match vy {
-            Some(vy) => vx[k].hypot(vy[k]),
+            Some(vy) => (vx[k] * vx[k] + vy[k] * vy[k]).sqrt(),
             None => vx[k].abs(),
         }
     };

@@ -730,3 +730,55 @@ fn configuration_errors() {
     assert_eq!(s.times[0].label, "user");
     assert!((s.times_s[0] - 3.0e-6).abs() < 1e-15);
 }
+
+#[test]
+fn gaps_and_short_records_are_counted_not_fatal() {
+    // A 2-D free surface of 1000 points: 10 miss a frame inside their rise, 10 one on their
+    // plateau, 10 a fifth of the record; one has no rise at all.
+    let n = 1000;
+    let t = times(128, 50e-9);
+    let (h, t10, rise) = (400.0, 2.5e-6, 500e-9);
+    let mut records: Vec<Vec<f64>> = (0..n)
+        .map(|_| t.iter().map(|&x| erf_at(x, h, t10, rise)).collect())
+        .collect();
+    records[999] = vec![0.0; t.len()];
+    let mut fields = Fields {
+        grid: [1, n],
+        y_m: vec![0.0; n],
+        ..grid_fields(n, 1, 20e-6, t.clone(), frames_from_points(&records))
+    };
+    let rise_frame = nearest_frame(&t, t10 + 0.5 * rise);
+    let plateau_frame = 100;
+    let mut drop = |p: usize, f: usize| {
+        fields.valid[f * n + p] = false;
+        fields.vz_mps[f * n + p] = f64::NAN;
+    };
+    for p in 0..10 {
+        drop(p, rise_frame);
+    }
+    for p in 10..20 {
+        drop(p, plateau_frame);
+    }
+    for p in 20..30 {
+        for f in (0..128).step_by(5) {
+            drop(p, f);
+        }
+    }
+    let tr = point_traces(&fields, VelocityField::Vz, h, &MesoConfig::default()).unwrap();
+    let c = &tr.counts;
+    assert_eq!(c.total, n);
+    assert_eq!(c.gap_in_rise, 10, "{c:?}");
+    assert_eq!(c.too_few_valid_frames, 10, "{c:?}");
+    assert_eq!(c.no_plateau + c.no_rise, 1, "{c:?}");
+    assert_eq!(c.estimated, n - 21, "{c:?}");
+    assert_eq!(c.usable, n - 10);
+    assert_eq!(tr.maps.status[3], PointStatus::GapInRise);
+    assert!(tr.maps.arrival_time_s[3].is_nan());
+    assert_eq!(tr.maps.status[15], PointStatus::Estimated);
+    assert_eq!(tr.maps.status[25], PointStatus::TooFewValidFrames);
+    // The sample spreads along the line and never holds an unusable point.
+    assert_eq!(tr.points.len(), 100);
+    assert!(tr.points.iter().all(|p| !(20..30).contains(&p.index)));
+    let (lo, hi) = (tr.points[0].index, tr.points[99].index);
+    assert!(lo < 30 && hi > 970, "{lo} … {hi}");
+}

@@ -9,13 +9,13 @@
 //! [`analyze`] runs it all and returns [`MesoStats`], whose field names are the keys of
 //! `stats.json`:
 //!
-//! - [`times`]: the instants the fields are cut at (30 %, 70 %, 95 % of the plateau on the
+//! - [`times`](mod@times): the instants the fields are cut at (30 %, 70 %, 95 % of the plateau on the
 //!   macroscale profile's rise, the middle of its plateau), or the user's;
-//! - [`histogram`]: `Vz / ⟨Vz⟩` histograms and moments at those instants (Figure 5) and the
+//! - [`histogram`](mod@histogram): `Vz / ⟨Vz⟩` histograms and moments at those instants (Figure 5) and the
 //!   normalised spread at every frame;
-//! - [`traces`]: every point's own rise (Figure 6): arrival-time spread, shock trains,
+//! - [`traces`](mod@traces): every point's own rise (Figure 6): arrival-time spread, shock trains,
 //!   overshoot, and a reproducible sample of points for the figure of traces;
-//! - [`transverse`]: `T = √(Vx² + Vy²)` maps, centre-line ripple, and the peak and relaxation
+//! - [`transverse`](mod@transverse): `T = √(Vx² + Vy²)` maps, centre-line ripple, and the peak and relaxation
 //!   of mean-T with its noise floor (Figures 7–8).
 //!
 //! Big per-point arrays (maps, traces) travel in the result structs for the figures but are

@@ -214,8 +214,8 @@ pub struct PointSample {
     pub plateau_mps: f64,
     /// Shock-train test (undetermined unless estimated).
     pub multi_front: MultiFront,
-    /// The point's `Vz(t)` over every frame (NaN where invalid), m/s; for the figure, not
-    /// serialised.
+    /// The point's `Vz(t)` over every frame (of the traces' field: the filtered one when
+    /// used; NaN where invalid), m/s; for the figure, not serialised.
     #[serde(skip)]
     pub vz_mps: Vec<f64>,
 }

@@ -597,9 +597,9 @@ pub(crate) fn shock_train(
     MultiFront::Single
 }
 
-/// Up to `n` indices of `cand` spread over the positions `(x, y)` (the jittered-stratified
-/// sample of the module documentation), ascending. Candidates without a finite position are
-/// left out; all are returned when there are at most `n`.
+/// `n` indices of `cand` spread over the positions `(x, y)` (the jittered-stratified sample of
+/// the module documentation), ascending. Candidates without a finite position are left out;
+/// all are returned when there are at most `n`.
 fn spread_sample(x: &[f64], y: &[f64], cand: &[usize], n: usize, seed: u64) -> Vec<usize> {
     let cand: Vec<usize> = cand
         .iter()
@@ -639,6 +639,9 @@ fn spread_sample(x: &[f64], y: &[f64], cand: &[usize], n: usize, seed: u64) -> V
         extent / n as f64
     };
     let mut keyed: Vec<(u64, usize)> = Vec::with_capacity(cand.len());
+    // Coincident positions could ask for ever smaller cells: a millionth of the extent is the
+    // floor (and keeps the cell keys far from overflow).
+    let min_cell = 1e-6 * extent;
     for _ in 0..200 {
         let ncx = ((wx / cell).floor() as u64) + 1;
         keyed.clear();
@@ -649,10 +652,10 @@ fn spread_sample(x: &[f64], y: &[f64], cand: &[usize], n: usize, seed: u64) -> V
         }));
         keyed.sort_unstable();
         let occupied = 1 + keyed.windows(2).filter(|w| w[0].0 != w[1].0).count();
-        if occupied >= n {
+        if occupied >= n || cell <= min_cell {
             break;
         }
-        cell *= 0.9;
+        cell = (0.9 * cell).max(min_cell);
     }
     // Runs of equal cells.
     let mut starts: Vec<usize> = vec![0];
@@ -667,6 +670,17 @@ fn spread_sample(x: &[f64], y: &[f64], cand: &[usize], n: usize, seed: u64) -> V
             keyed[rng.random_range(a..b)].1
         })
         .collect();
+    if out.len() < n {
+        // Fewer occupied cells than points (coincident positions): top up at random.
+        out.sort_unstable();
+        let rest: Vec<usize> = cand
+            .iter()
+            .copied()
+            .filter(|p| out.binary_search(p).is_err())
+            .collect();
+        let extra = sample_indices(&mut rng, rest.len(), n - out.len());
+        out.extend(extra.into_iter().map(|i| rest[i]));
+    }
     out.sort_unstable();
     out
 }
@@ -732,5 +746,12 @@ mod tests {
             assert!(k >= 15, "quarter ({qx},{qy}) has {k} points");
         }
         assert_eq!(spread_sample(&x, &y, &cand[..50], 100, 7).len(), 50);
+        // Coincident positions: still 100 distinct points.
+        let xs: Vec<f64> = (0..nx * ny).map(|i| (i % 3) as f64).collect();
+        let ys = vec![0.0; nx * ny];
+        let mut d = spread_sample(&xs, &ys, &cand, 100, 7);
+        assert_eq!(d.len(), 100);
+        d.dedup();
+        assert_eq!(d.len(), 100);
     }
 }

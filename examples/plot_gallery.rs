@@ -317,6 +317,29 @@ fn main() -> shockdic::Result<()> {
         },
     )?;
 
+    // 5b. Hugoniot: shock velocity against particle velocity, linear fit and its equation.
+    let up: Vec<f64> = (0..12).map(|i| 150.0 + 120.0 * i as f64).collect();
+    let us: Vec<f64> = up
+        .iter()
+        .map(|&u| 2900.0 + 1.49 * u + 40.0 * rng.normal())
+        .collect();
+    let fit_up = vec![0.0, 1600.0];
+    let fit_us: Vec<f64> = fit_up.iter().map(|&u| 2900.0 + 1.49 * u).collect();
+    line_chart(
+        &dir.join("hugoniot.png"),
+        &LineChart {
+            title: "Hugoniot of the composite".into(),
+            x: Axis::linear("particle velocity up (m/s)"),
+            y: Axis::linear("shock velocity Us (m/s)"),
+            series: vec![
+                Series::new(SeriesKind::Points, "plate-impact shots", up, us),
+                Series::new(SeriesKind::Line, "linear fit", fit_up, fit_us),
+            ],
+            notes: vec!["Us = 2900 + 1.49 up (m/s)".into()],
+            ..LineChart::default()
+        },
+    )?;
+
     // 6. x–t map of a simulated free surface: x across, time running down.
     let (nx, nt) = (300usize, 250usize);
     let mut values = Vec::with_capacity(nx * nt);

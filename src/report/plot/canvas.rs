@@ -1,8 +1,7 @@
 //! Drawing surface: an RGB buffer, plotters on top of it for vector shapes and text, and
 //! the PNG writer.
 //!
-//! Text is placed by its box (ascender to descender line) and drawn by [`super::text`]
-//! after the shapes.
+//! Text is placed by its box (ascender to descender line) and drawn by [`super::text`].
 
 use std::cell::RefCell;
 use std::fmt::Display;
@@ -95,11 +94,14 @@ pub(crate) fn new_buffer(size: (u32, u32), colour: [u8; 3]) -> Vec<u8> {
     buf
 }
 
-/// Plotters drawing on a borrowed RGB buffer; every error names the figure's file.
+/// Drawing on a borrowed RGB buffer: lines anti-aliased here, other shapes through
+/// plotters (a bitmap backend wrapped around the buffer for each call, so both can be
+/// interleaved in drawing order), text through [`super::text`]. Every error names the
+/// figure's file.
 pub(crate) struct Canvas<'a> {
-    area: DrawingArea<BitMapBackend<'a>, Shift>,
+    buf: RefCell<&'a mut [u8]>,
+    size: (u32, u32),
     path: PathBuf,
-    texts: RefCell<Vec<TextCmd>>,
 }
 
 fn px(v: f64) -> i32 {
@@ -108,13 +110,16 @@ fn px(v: f64) -> i32 {
 
 impl<'a> Canvas<'a> {
     pub fn new(buf: &'a mut [u8], size: (u32, u32), path: &Path) -> Result<Self> {
-        let backend = BitMapBackend::with_buffer_and_format(buf, size).map_err(|e| {
-            Error::format(path, format!("could not set up the drawing buffer: {e}"))
-        })?;
+        if buf.len() != 3 * size.0 as usize * size.1 as usize {
+            return Err(Error::format(
+                path,
+                "could not set up the drawing buffer: wrong buffer length",
+            ));
+        }
         Ok(Canvas {
-            area: backend.into_drawing_area(),
+            buf: RefCell::new(buf),
+            size,
             path: path.to_path_buf(),
-            texts: RefCell::new(Vec::new()),
         })
     }
 
@@ -122,20 +127,86 @@ impl<'a> Canvas<'a> {
         Error::format(&self.path, format!("could not draw the figure: {e}"))
     }
 
-    /// A polyline of `width` px.
+    /// Run plotters drawing calls on the buffer.
+    fn with_area<F>(&self, f: F) -> Result<()>
+    where
+        F: FnOnce(&DrawingArea<BitMapBackend<'_>, Shift>) -> std::result::Result<(), String>,
+    {
+        let mut guard = self.buf.borrow_mut();
+        let backend = BitMapBackend::with_buffer_and_format(&mut guard, self.size)
+            .map_err(|e| self.err(e))?;
+        let area = backend.into_drawing_area();
+        f(&area).map_err(|e| self.err(e))?;
+        area.present().map_err(|e| self.err(e))
+    }
+
+    /// An anti-aliased polyline of `width` px: each pixel takes the coverage of the
+    /// nearest segment (a round-capped stroke), so joints of translucent lines are not
+    /// blended twice.
     pub fn polyline(&self, pts: &[(f64, f64)], colour: RGBAColor, width: u32) -> Result<()> {
         if pts.len() < 2 {
             return Ok(());
         }
-        let p: Vec<(i32, i32)> = pts.iter().map(|&(x, y)| (px(x), px(y))).collect();
-        let style = ShapeStyle {
-            color: colour,
-            filled: false,
-            stroke_width: width.max(1),
-        };
-        self.area
-            .draw(&PathElement::new(p, style))
-            .map_err(|e| self.err(e))
+        let r = 0.5 * f64::from(width.max(1));
+        let (w, h) = (self.size.0 as i64, self.size.1 as i64);
+        let (mut x0, mut y0, mut x1, mut y1) = (f64::MAX, f64::MAX, f64::MIN, f64::MIN);
+        for &(x, y) in pts {
+            x0 = x0.min(x);
+            y0 = y0.min(y);
+            x1 = x1.max(x);
+            y1 = y1.max(y);
+        }
+        let ix0 = ((x0 - r - 1.0).floor() as i64).max(0);
+        let iy0 = ((y0 - r - 1.0).floor() as i64).max(0);
+        let ix1 = ((x1 + r + 1.0).ceil() as i64).min(w - 1);
+        let iy1 = ((y1 + r + 1.0).ceil() as i64).min(h - 1);
+        if ix1 < ix0 || iy1 < iy0 {
+            return Ok(());
+        }
+        let bw = (ix1 - ix0 + 1) as usize;
+        let mut cov = vec![0f32; bw * (iy1 - iy0 + 1) as usize];
+        for seg in pts.windows(2) {
+            let (a, b) = (seg[0], seg[1]);
+            let (dx, dy) = (b.0 - a.0, b.1 - a.1);
+            let len2 = dx * dx + dy * dy;
+            let sx0 = ((a.0.min(b.0) - r - 1.0).floor() as i64).max(ix0);
+            let sx1 = ((a.0.max(b.0) + r + 1.0).ceil() as i64).min(ix1);
+            let sy0 = ((a.1.min(b.1) - r - 1.0).floor() as i64).max(iy0);
+            let sy1 = ((a.1.max(b.1) + r + 1.0).ceil() as i64).min(iy1);
+            for y in sy0..=sy1 {
+                for x in sx0..=sx1 {
+                    let (px, py) = (x as f64 - a.0, y as f64 - a.1);
+                    let t = if len2 > 0.0 {
+                        ((px * dx + py * dy) / len2).clamp(0.0, 1.0)
+                    } else {
+                        0.0
+                    };
+                    let d = ((px - t * dx).powi(2) + (py - t * dy).powi(2)).sqrt();
+                    let c = (r + 0.5 - d).clamp(0.0, 1.0) as f32;
+                    let k = (y - iy0) as usize * bw + (x - ix0) as usize;
+                    if c > cov[k] {
+                        cov[k] = c;
+                    }
+                }
+            }
+        }
+        let (cr, cg, cb) = colour.rgb();
+        let rgb = [f64::from(cr), f64::from(cg), f64::from(cb)];
+        let alpha = colour.alpha();
+        let mut buf = self.buf.borrow_mut();
+        for (k, &c) in cov.iter().enumerate() {
+            if c <= 0.0 {
+                continue;
+            }
+            let (x, y) = (ix0 + (k % bw) as i64, iy0 + (k / bw) as i64);
+            let i = 3 * (y * w + x) as usize;
+            let a = f64::from(c) * alpha;
+            for ch in 0..3 {
+                let old = f64::from(buf[i + ch]);
+                buf[i + ch] = (old + (rgb[ch] - old) * a).round() as u8;
+            }
+        }
+        Ok(())
     }
 
     /// A dashed polyline: `dash` px drawn, `gap` px skipped, along the path.
@@ -191,18 +262,19 @@ impl<'a> Canvas<'a> {
 
     /// A filled rectangle.
     pub fn fill(&self, r: Rect, colour: RGBAColor) -> Result<()> {
-        self.area
-            .draw(&Rectangle::new(
+        self.with_area(|a| {
+            a.draw(&Rectangle::new(
                 [(px(r.x0), px(r.y0)), (px(r.x1), px(r.y1))],
                 colour.filled(),
             ))
-            .map_err(|e| self.err(e))
+            .map_err(|e| e.to_string())
+        })
     }
 
     /// The outline of a rectangle, 1 px.
     pub fn outline(&self, r: Rect, colour: RGBAColor) -> Result<()> {
-        self.area
-            .draw(&Rectangle::new(
+        self.with_area(|a| {
+            a.draw(&Rectangle::new(
                 [(px(r.x0), px(r.y0)), (px(r.x1), px(r.y1))],
                 ShapeStyle {
                     color: colour,
@@ -210,22 +282,25 @@ impl<'a> Canvas<'a> {
                     stroke_width: 1,
                 },
             ))
-            .map_err(|e| self.err(e))
+            .map_err(|e| e.to_string())
+        })
     }
 
     /// A filled polygon.
     pub fn polygon(&self, pts: &[(f64, f64)], colour: RGBAColor) -> Result<()> {
         let p: Vec<(i32, i32)> = pts.iter().map(|&(x, y)| (px(x), px(y))).collect();
-        self.area
-            .draw(&Polygon::new(p, colour.filled()))
-            .map_err(|e| self.err(e))
+        self.with_area(|a| {
+            a.draw(&Polygon::new(p, colour.filled()))
+                .map_err(|e| e.to_string())
+        })
     }
 
     /// A filled circle of radius `r` px.
     pub fn disc(&self, x: f64, y: f64, r: f64, colour: RGBAColor) -> Result<()> {
-        self.area
-            .draw(&Circle::new((px(x), px(y)), px(r), colour.filled()))
-            .map_err(|e| self.err(e))
+        self.with_area(|a| {
+            a.draw(&Circle::new((px(x), px(y)), px(r), colour.filled()))
+                .map_err(|e| e.to_string())
+        })
     }
 
     /// Horizontal text whose box (width × `font.size`) is aligned on `(x, y)`.
@@ -254,15 +329,15 @@ impl<'a> Canvas<'a> {
             VAlign::Middle => y - font.size / 2.0,
             VAlign::Bottom => y - font.size,
         };
-        self.texts.borrow_mut().push(TextCmd {
+        let cmd = TextCmd {
             text: text.to_string(),
             x: left,
             y: top,
             font,
             colour: [colour.0, colour.1, colour.2],
             up: false,
-        });
-        Ok(())
+        };
+        text::render(&mut self.buf.borrow_mut(), self.size, &[cmd])
     }
 
     /// Text reading upwards (rotated a quarter turn anticlockwise), its box centred
@@ -279,22 +354,15 @@ impl<'a> Canvas<'a> {
             return Ok(());
         }
         let w = text_width(text, font)?;
-        self.texts.borrow_mut().push(TextCmd {
+        let cmd = TextCmd {
             text: text.to_string(),
             x: left,
             y: centre_y + w / 2.0,
             font,
             colour: [colour.0, colour.1, colour.2],
             up: true,
-        });
-        Ok(())
-    }
-
-    /// Flush plotters' drawing into the buffer; returns the queued texts, to be drawn on
-    /// top with [`text::render`] once the buffer is free.
-    pub fn finish(self) -> Result<Vec<TextCmd>> {
-        self.area.present().map_err(|e| self.err(e))?;
-        Ok(self.texts.into_inner())
+        };
+        text::render(&mut self.buf.borrow_mut(), self.size, &[cmd])
     }
 }
 

@@ -14,10 +14,9 @@ use plotters::style::{Color, RGBAColor};
 use super::canvas::{
     check_size, max_width, new_buffer, text_width, write_png, Align, Canvas, Rect, VAlign,
 };
-use super::text;
 use super::theme::{
     ensure_fonts, palette, rgb, BACKGROUND, BOX_EDGE, FAINT, FRAME, GRID, GRID_MINOR, LABEL,
-    MARKER, PAD, SMALL, SPAN, TEXT, TICK, TICK_LEN, TICK_TEXT, TITLE,
+    MARKER, PAD, SMALL, SPAN, SPAN_TEXT, TEXT, TICK, TICK_LEN, TICK_TEXT, TITLE,
 };
 use super::ticks::{self, Scale, Tick};
 use crate::error::{Error, Result};
@@ -170,7 +169,8 @@ pub struct LineChart {
     pub x: Axis,
     /// Vertical axis.
     pub y: Axis,
-    /// Series, drawn in order (faint series first, below the others).
+    /// Series, drawn in order within three layers: faint series at the bottom, then
+    /// lines and steps, then points on top.
     pub series: Vec<Series>,
     /// Vertical marker lines.
     pub vlines: Vec<Marker>,
@@ -497,7 +497,7 @@ fn layout(
             centre_x: 0.0,
             row: 0,
             width: text_width(&s.label, SMALL)?,
-            colour: SPAN,
+            colour: SPAN_TEXT,
         });
     }
     labels.retain(|l| !l.text.is_empty());
@@ -978,8 +978,6 @@ pub fn line_chart(path: &Path, chart: &LineChart) -> Result<()> {
             };
             draw_notes(&cv, r, &chart.notes)?;
         }
-        let texts = cv.finish()?;
-        text::render(&mut buf, size, &texts)?;
     }
     write_png(path, &buf, size)
 }
@@ -1025,10 +1023,15 @@ fn draw_chart(cv: &Canvas, chart: &LineChart, styled: &[Styled], lay: &Layout) -
         .map(|s| runs(s, lay).len())
         .sum();
     let faint_alpha = (15.0 / n_faint_runs.max(1) as f64).clamp(0.14, 0.5);
-    for pass in 0..2 {
+    // Faint bundles at the bottom, then lines, then markers on top.
+    let pass_of = |k: SeriesKind| match k {
+        SeriesKind::Faint => 0,
+        SeriesKind::Points => 2,
+        _ => 1,
+    };
+    for pass in 0..3 {
         for st in styled {
-            let faint = st.s.kind == SeriesKind::Faint;
-            if (pass == 0) != faint {
+            if pass_of(st.s.kind) != pass {
                 continue;
             }
             match st.s.kind {
@@ -1357,6 +1360,35 @@ mod tests {
         let mut c = erf_chart();
         c.series[0] = Series::new(SeriesKind::Line, "empty", vec![], vec![]);
         expect_invalid(&c, "no points");
+    }
+
+    #[test]
+    fn legend_moves_outside_when_every_corner_has_data() -> Result<()> {
+        let x: Vec<f64> = (0..=400).map(|i| f64::from(i) / 400.0).collect();
+        let series = (0..12)
+            .map(|k| {
+                let y = x.iter().map(|&t| (t * 40.0 + f64::from(k)).sin()).collect();
+                Series::new(SeriesKind::Line, format!("mode {k}"), x.clone(), y)
+            })
+            .collect();
+        let chart = LineChart {
+            x: Axis::linear("x (mm)"),
+            y: Axis::linear("u (µm)"),
+            series,
+            notes: vec!["dense".into()],
+            ..LineChart::default()
+        };
+        let styled = validate(&chart)?;
+        let (xr, yr) = ranges(&chart, &styled)?;
+        let lay = layout(&chart, xr, yr, 0.0)?;
+        let smp = samples(&styled, &lay, &chart);
+        let size = legend_size(&legend_entries(&styled))?;
+        assert!(matches!(
+            place(LegendPos::Auto, size, &lay.plot, &smp, &[], true),
+            Placed::Outside
+        ));
+        let dir = tempfile::tempdir().map_err(|e| Error::io("tempdir", e))?;
+        line_chart(&dir.path().join("dense.png"), &chart)
     }
 
     #[test]

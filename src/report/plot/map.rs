@@ -13,7 +13,6 @@ use plotters::style::Color;
 use super::canvas::{
     check_size, max_width, new_buffer, text_width, write_png, Align, Canvas, Rect, VAlign,
 };
-use super::text;
 use super::theme::{
     ensure_fonts, rgb, BACKGROUND, FRAME, LABEL, NAN_GREY, PAD, PANEL_TITLE, SMALL, TEXT, TICK,
     TICK_LEN, TICK_TEXT, TITLE,
@@ -572,8 +571,6 @@ pub fn map_figure(path: &Path, fig: &MapFigure) -> Result<(u32, u32)> {
                 TEXT,
             )?;
         }
-        let texts = cv.finish()?;
-        text::render(&mut buf, size, &texts)?;
     }
     write_png(path, &buf, size)?;
     Ok(size)

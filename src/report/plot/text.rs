@@ -2,8 +2,7 @@
 //!
 //! Text is laid out and rasterised here rather than by plotters: with its ab_glyph font
 //! backend, plotters 0.3.7 drops each glyph's left side bearing (uneven letter spacing) and
-//! puts the baseline half a font size below the anchor. Texts are queued while plotters
-//! draws the shapes and rendered on top at the end.
+//! puts the baseline half a font size below the anchor.
 
 use std::sync::OnceLock;
 

@@ -37,6 +37,7 @@ pub(crate) const GRID: RGBColor = RGBColor(0xE2, 0xE2, 0xE2);
 pub(crate) const GRID_MINOR: RGBColor = RGBColor(0xF0, 0xF0, 0xF0);
 pub(crate) const MARKER: [u8; 3] = [0x44, 0x44, 0x44];
 pub(crate) const SPAN: [u8; 3] = [0x80, 0x80, 0x80];
+pub(crate) const SPAN_TEXT: [u8; 3] = [0x58, 0x58, 0x58];
 /// Default colour of faint traces: neutral, so a bold series drawn over them stands out.
 pub(crate) const FAINT: [u8; 3] = [0x60, 0x60, 0x60];
 pub(crate) const BOX_EDGE: RGBColor = RGBColor(0xB0, 0xB0, 0xB0);

@@ -478,7 +478,17 @@ fn layout(
     };
     let bottom = TICK_LEN + TICK_GAP + TICK.size + 4.0 + xlabel_h + PAD;
     let mut labels: Vec<TopLabel> = Vec::new();
-    for m in &chart.vlines {
+    // Only what is inside the shown x range gets a label; a span is labelled at the middle
+    // of its visible part.
+    let (x_lo, x_hi) = (x_range.0.min(x_range.1), x_range.0.max(x_range.1));
+    let mid = |a: f64, b: f64| {
+        if chart.x.log {
+            10f64.powf(0.5 * (a.log10() + b.log10()))
+        } else {
+            0.5 * (a + b)
+        }
+    };
+    for m in chart.vlines.iter().filter(|m| m.x >= x_lo && m.x <= x_hi) {
         labels.push(TopLabel {
             text: m.label.clone(),
             value: m.x,
@@ -490,9 +500,13 @@ fn layout(
         });
     }
     for s in &chart.spans {
+        let (a, b) = (s.from.min(s.to).max(x_lo), s.from.max(s.to).min(x_hi));
+        if a >= b {
+            continue;
+        }
         labels.push(TopLabel {
             text: s.label.clone(),
-            value: 0.5 * (s.from + s.to),
+            value: mid(a, b),
             anchor_x: 0.0,
             centre_x: 0.0,
             row: 0,

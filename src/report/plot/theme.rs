@@ -19,8 +19,8 @@ const OKABE_ITO: [[u8; 3]; 8] = [
 
 /// Colour `index` of the series palette (Okabe–Ito, cycling after 8 colours), as RGB.
 ///
-/// [`crate::report::plot::Series::colour`] indexes this palette, so text or tables that
-/// refer to a series can use the same colour.
+/// A series' `colour` indexes this palette, so text or tables that refer to a series can
+/// use the same colour.
 pub fn palette(index: usize) -> [u8; 3] {
     OKABE_ITO[index % OKABE_ITO.len()]
 }

@@ -295,12 +295,32 @@ impl<'a> Canvas<'a> {
         })
     }
 
-    /// A filled circle of radius `r` px.
+    /// An anti-aliased filled circle of radius `r` px.
     pub fn disc(&self, x: f64, y: f64, r: f64, colour: RGBAColor) -> Result<()> {
-        self.with_area(|a| {
-            a.draw(&Circle::new((px(x), px(y)), px(r), colour.filled()))
-                .map_err(|e| e.to_string())
-        })
+        let (w, h) = (i64::from(self.size.0), i64::from(self.size.1));
+        let (cr, cg, cb) = colour.rgb();
+        let rgb = [f64::from(cr), f64::from(cg), f64::from(cb)];
+        let alpha = colour.alpha();
+        let mut buf = self.buf.borrow_mut();
+        let y0 = ((y - r - 1.0).floor() as i64).max(0);
+        let y1 = ((y + r + 1.0).ceil() as i64).min(h - 1);
+        let x0 = ((x - r - 1.0).floor() as i64).max(0);
+        let x1 = ((x + r + 1.0).ceil() as i64).min(w - 1);
+        for py in y0..=y1 {
+            for px in x0..=x1 {
+                let d = ((px as f64 - x).powi(2) + (py as f64 - y).powi(2)).sqrt();
+                let a = (r + 0.5 - d).clamp(0.0, 1.0) * alpha;
+                if a <= 0.0 {
+                    continue;
+                }
+                let i = 3 * (py * w + px) as usize;
+                for ch in 0..3 {
+                    let old = f64::from(buf[i + ch]);
+                    buf[i + ch] = (old + (rgb[ch] - old) * a).round() as u8;
+                }
+            }
+        }
+        Ok(())
     }
 
     /// Horizontal text whose box (width × `font.size`) is aligned on `(x, y)`.

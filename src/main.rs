@@ -11,6 +11,30 @@ use shockdic::kinematics::{smooth_into, Smoothing, SplineConfig, SplineWorkspace
 use shockdic::metrics::fit::{fit_experiments, Experiment, FitReport, LineFit};
 use shockdic::metrics::{analyze, MetricsConfig, ShockMetrics};
 
+/// Write to stdout; a closed stdout (`shockdic fit t.csv --json | head -1`) ends the program
+/// quietly with exit code 0 instead of a panic.
+fn emit(text: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = out.write_all(text.as_bytes()).and_then(|()| out.flush()) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("error: cannot write to stdout: {e}");
+        std::process::exit(2);
+    }
+}
+
+/// `print!` through [`emit`].
+macro_rules! out {
+    ($($a:tt)*) => { emit(&format!($($a)*)) };
+}
+
+/// `println!` through [`emit`].
+macro_rules! outln {
+    ($($a:tt)*) => { emit(&format!("{}\n", format_args!($($a)*))) };
+}
+
 #[derive(Parser)]
 #[command(
     name = "shockdic",
@@ -89,6 +113,12 @@ enum Command {
     Process(ProcessArgs),
     /// Render a synthetic experiment (frame stacks, calibration views, truth) from a scene.
     Synth(SynthArgs),
+    /// Mesoscale statistics, figures and a report of one or more results folders
+    /// (`process` or `simulate` output).
+    ///
+    /// Writes DIR/stats.json, DIR/report.md and DIR/figures/*.png (DIR: OUT/report/ of the
+    /// first folder unless -o) and prints one row of shock metrics per folder.
+    Report(ReportArgs),
     /// Us–up and power-law fits across several experiments.
     Fit {
         /// CSV with columns name, up_mps, shock_velocity_mps, stress_pa, rise_time_s,
@@ -98,6 +128,34 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
+}
+
+#[derive(clap::Args)]
+struct ReportArgs {
+    /// Results folders: `shockdic process` outputs (fields/, profile.csv, report.json) or
+    /// `shockdic simulate` outputs (free_surface.npy, profile.csv, summary.json).
+    #[arg(required = true)]
+    folders: Vec<PathBuf>,
+    /// Output folder (default: OUT/report/ of the first folder).
+    #[arg(short = 'o', long = "output")]
+    output: Option<PathBuf>,
+    /// Times of interest, s, comma-separated (default: 30 % and 70 % of the plateau on the
+    /// rise, the first 95 %, the middle of the plateau window).
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    times: Option<Vec<f64>>,
+    /// Number of point traces drawn and listed.
+    #[arg(long, default_value_t = 100)]
+    points: usize,
+    /// Seed of the reproducible choice of the point traces.
+    #[arg(long, default_value_t = 0)]
+    seed: u64,
+    /// Compare with the truth of a rendered experiment: its truth/ folder found beside the
+    /// results (no value) or the folder given.
+    #[arg(long, num_args = 0..=1, value_name = "DIR")]
+    truth: Option<Option<PathBuf>>,
+    /// Print stats.json on stdout instead of the table.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(clap::Args)]
@@ -375,9 +433,9 @@ fn bench(a: BenchArgs, quiet: bool) -> anyhow::Result<()> {
     let r = bench::bench(&scene, a.pairs, a.threads, !quiet)
         .with_context(|| format!("bench {name}"))?;
     if a.json {
-        println!("{}", serde_json::to_string_pretty(&r)?);
+        outln!("{}", serde_json::to_string_pretty(&r)?);
     } else {
-        println!(
+        outln!(
             "{name}: {} zones x {} steps, {} pairs\n\
              1 thread:   median {:.1} ns/zone-step, fastest {:.1}\n\
              {} threads:  median {:.1} ns/zone-step, fastest {:.1}\n\
@@ -612,6 +670,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Synth(a) => synth(a, quiet),
         Command::Process(a) => process(a, quiet),
         Command::Correlate(a) => correlate(a, quiet),
+        Command::Report(a) => report(a, quiet),
         Command::Spline {
             input,
             output,
@@ -638,9 +697,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             };
             let m = analyze(&t, &ufs, &cfg).map_err(|e| e.in_file(&profile))?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&m)?);
+                outln!("{}", serde_json::to_string_pretty(&m)?);
             } else {
-                print!("{}", metrics_table(&m));
+                out!("{}", metrics_table(&m));
             }
             Ok(())
         }
@@ -664,9 +723,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                 .collect();
             let report = fit_experiments(&list).map_err(|e| e.in_file(&experiments))?;
             if json {
-                println!("{}", serde_json::to_string_pretty(&report)?);
+                outln!("{}", serde_json::to_string_pretty(&report)?);
             } else {
-                print!("{}", fit_table(&report));
+                out!("{}", fit_table(&report));
             }
             Ok(())
         }
@@ -820,6 +879,39 @@ fn fit_table(r: &FitReport) -> String {
         r.experiments
     );
     s
+}
+
+fn report(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
+    use shockdic::report::{ReportConfig, TruthChoice};
+    let cfg = ReportConfig {
+        output: a.output,
+        meso: shockdic::meso::MesoConfig {
+            times_s: a.times,
+            points: a.points,
+            seed: a.seed,
+            ..Default::default()
+        },
+        truth: match a.truth {
+            None => TruthChoice::Off,
+            Some(None) => TruthChoice::Auto,
+            Some(Some(p)) => TruthChoice::Dir(p),
+        },
+        progress: !quiet,
+    };
+    let out = shockdic::report::report(&a.folders, &cfg)?;
+    if a.json {
+        outln!("{}", serde_json::to_string_pretty(&out.stats)?);
+    } else {
+        out!("{}", out.table);
+    }
+    if !quiet {
+        eprintln!(
+            "report: {} figures, stats.json and report.md in {}",
+            out.figures.len(),
+            out.dir.display()
+        );
+    }
+    Ok(())
 }
 
 fn main() -> ExitCode {

@@ -31,7 +31,9 @@
 pub mod fit;
 pub mod rise;
 
-pub use rise::{estimate_rise, RiseEstimate};
+pub use rise::{
+    estimate_rise, estimate_rise_with, FitFailure, RiseConfig, RiseEstimate, RiseMethod,
+};
 
 use serde::{Deserialize, Serialize};
 

@@ -315,42 +315,104 @@ fn crossing_estimate(t: &[f64], v: &[f64], plateau: &Plateau) -> Result<Crossing
 
 /// `Φ⁻¹(0.9)`: the 10 % and 90 % points of an erf lie `∓Z90·s` from its centre.
 const Z90: f64 = 1.281_551_565_544_600_4;
-/// Beyond this many widths from the centre Φ is 0 or 1 to double precision (Φ(−9) ≈ 1e-19):
-/// the sample contributes to the baseline or the plateau only, and no erfc is evaluated.
-const TAIL_Z: f64 = 9.0;
+/// Beyond this many widths from the centre the model is taken as its baseline or plateau
+/// (Φ(−6) ≈ 1e-9 of the amplitude, far below any record's noise) and no erfc is evaluated.
+const TAIL_Z: f64 = 6.0;
 const FRAC_1_SQRT_2PI: f64 = 0.398_942_280_401_432_7;
+
+/// Upper tail `Q(x) = 1 − Φ(x)` and density `φ(x)` for `0 ≤ x ≤ 7` (absolute error of `Q`
+/// below 2e-16), sharing one exponential:
+/// Hart's (1968) rational approximation in the double-precision form given by West (2005),
+/// "Better approximations to cumulative normal functions", Wilmott Magazine, 70–76.
+#[inline]
+fn upper_tail(x: f64) -> (f64, f64) {
+    const NUM: [f64; 7] = [
+        3.526_249_659_989_11e-2,
+        0.700_383_064_443_688,
+        6.373_962_203_531_65,
+        33.912_866_078_383,
+        112.079_291_497_871,
+        221.213_596_169_931,
+        220.206_867_912_376,
+    ];
+    const DEN: [f64; 8] = [
+        8.838_834_764_831_84e-2,
+        1.755_667_163_182_64,
+        16.064_177_579_207,
+        86.780_732_202_946_1,
+        296.564_248_779_674,
+        637.333_633_378_831,
+        793.826_512_519_948,
+        440.413_735_824_752,
+    ];
+    let e = (-0.5 * x * x).exp();
+    let num = NUM.iter().fold(0.0, |acc, &c| acc * x + c);
+    let den = DEN.iter().fold(0.0, |acc, &c| acc * x + c);
+    (e * num / den, FRAC_1_SQRT_2PI * e)
+}
+
+/// The split-normal CDF with its constants precomputed for one parameter vector (the fit
+/// evaluates it on every rise sample of every pass: no division per sample).
+struct SplitNormal {
+    t0: f64,
+    inv_s1: f64,
+    inv_s2: f64,
+    /// `2 s1/(s1+s2)` and `2 s2/(s1+s2)`: the weights of the two halves.
+    k1: f64,
+    k2: f64,
+    /// `2/(s1+s2)`.
+    two_inv_s: f64,
+    /// `2 s2/(s1+s2)²` and `2 s1/(s1+s2)²`.
+    a1: f64,
+    a2: f64,
+}
+
+impl SplitNormal {
+    fn new(t0: f64, s1: f64, s2: f64) -> Self {
+        let s = s1 + s2;
+        let inv_s = 1.0 / s;
+        SplitNormal {
+            t0,
+            inv_s1: 1.0 / s1,
+            inv_s2: 1.0 / s2,
+            k1: 2.0 * s1 * inv_s,
+            k2: 2.0 * s2 * inv_s,
+            two_inv_s: 2.0 * inv_s,
+            a1: 2.0 * s2 * inv_s * inv_s,
+            a2: 2.0 * s1 * inv_s * inv_s,
+        }
+    }
+
+    /// `(F, ∂F/∂t0, ∂F/∂s1, ∂F/∂s2, ∂F/∂t)` at time `u`.
+    #[inline]
+    fn eval(&self, u: f64) -> (f64, f64, f64, f64, f64) {
+        let d = u - self.t0;
+        if d < 0.0 {
+            let z = d * self.inv_s1;
+            if z < -TAIL_Z {
+                return (0.0, 0.0, 0.0, 0.0, 0.0);
+            }
+            let (cdf, pdf) = upper_tail(-z);
+            let dt0 = -self.two_inv_s * pdf;
+            let ds1 = self.a1 * cdf + dt0 * z;
+            (self.k1 * cdf, dt0, ds1, -self.a2 * cdf, -dt0)
+        } else {
+            let z = d * self.inv_s2;
+            if z > TAIL_Z {
+                return (1.0, 0.0, 0.0, 0.0, 0.0);
+            }
+            let (q, pdf) = upper_tail(z);
+            let dt0 = -self.two_inv_s * pdf;
+            let ds2 = -self.a2 * q + dt0 * z;
+            (1.0 - self.k2 * q, dt0, self.a1 * q, ds2, -dt0)
+        }
+    }
+}
 
 /// The split-normal CDF and its derivatives at time `u` (all in the same units):
 /// `(F, ∂F/∂t0, ∂F/∂s1, ∂F/∂s2, ∂F/∂t)`.
-#[inline]
 fn split_normal(u: f64, t0: f64, s1: f64, s2: f64) -> (f64, f64, f64, f64, f64) {
-    let s = s1 + s2;
-    let d = u - t0;
-    if d < 0.0 {
-        let z = d / s1;
-        if z < -TAIL_Z {
-            return (0.0, 0.0, 0.0, 0.0, 0.0);
-        }
-        let phi_cdf = 0.5 * libm::erfc(-z * std::f64::consts::FRAC_1_SQRT_2);
-        let pdf = FRAC_1_SQRT_2PI * (-0.5 * z * z).exp();
-        let f = 2.0 * s1 / s * phi_cdf;
-        let dt0 = -2.0 * pdf / s;
-        let ds1 = 2.0 * phi_cdf * s2 / (s * s) - 2.0 * z * pdf / s;
-        let ds2 = -2.0 * s1 * phi_cdf / (s * s);
-        (f, dt0, ds1, ds2, -dt0)
-    } else {
-        let z = d / s2;
-        if z > TAIL_Z {
-            return (1.0, 0.0, 0.0, 0.0, 0.0);
-        }
-        let q = 0.5 * libm::erfc(z * std::f64::consts::FRAC_1_SQRT_2);
-        let pdf = FRAC_1_SQRT_2PI * (-0.5 * z * z).exp();
-        let f = 1.0 - 2.0 * s2 / s * q;
-        let dt0 = -2.0 * pdf / s;
-        let ds1 = 2.0 * s2 * q / (s * s);
-        let ds2 = -2.0 * q * s1 / (s * s) - 2.0 * z * pdf / s;
-        (f, dt0, ds1, ds2, -dt0)
-    }
+    SplitNormal::new(t0, s1, s2).eval(u)
 }
 
 /// Inverse standard normal CDF: Acklam's rational approximation (relative error < 1.2e-9)
@@ -447,33 +509,70 @@ fn pass(
     symmetric: bool,
 ) -> Pass {
     let (b, a, t0, s1, s2) = (p[0], p[1], p[2], p[3], p[4]);
-    let mut jtj = Matrix5::zeros();
-    let mut jtr = Vector5::zeros();
-    let (mut rss, mut dw_num, mut r_prev) = (0.0, 0.0, None);
+    let (inv_t, inv_y) = (1.0 / t_scale, 1.0 / y_scale);
+    // Samples in the tails (baseline, plateau) have the Jacobian row (1, F, 0, 0, 0) with F = 0
+    // or 1: their sums are kept as scalars and only the rise's samples evaluate Φ.
+    let (lo, hi) = (t0 - TAIL_Z * s1, t0 + TAIL_Z * s2);
+    let model = SplitNormal::new(t0, s1, s2);
+    let (mut n_hi, mut sum_r, mut sum_r_hi) = (0.0, 0.0, 0.0);
+    // Upper triangle of JᵀJ of the rise samples, row-major, and Jᵀr.
+    let mut acc = [0.0; 15];
+    let mut jr = [0.0; 5];
+    let (mut rss, mut dw_num, mut r_prev) = (0.0, 0.0, f64::NAN);
     for (&ti, &vi) in t.iter().zip(v) {
-        let u = (ti - t_ref) / t_scale;
-        let (f, d0, d1, d2, _) = split_normal(u, t0, s1, s2);
-        let r = vi / y_scale - (b + a * f);
-        // Symmetric (erf): one width, `s1 = s2`, whose column is the sum; the s2 row is empty.
-        let j = if symmetric {
-            Vector5::new(1.0, f, a * d0, a * (d1 + d2), 0.0)
+        let u = (ti - t_ref) * inv_t;
+        let y = vi * inv_y;
+        let r = if u < lo {
+            y - b
+        } else if u > hi {
+            let r = y - b - a;
+            n_hi += 1.0;
+            sum_r_hi += r;
+            r
         } else {
-            Vector5::new(1.0, f, a * d0, a * d1, a * d2)
-        };
-        // Upper triangle only; mirrored below.
-        for c in 0..5 {
-            for row in 0..=c {
-                jtj[(row, c)] += j[row] * j[c];
+            let (f, d0, d1, d2, _) = model.eval(u);
+            let r = y - (b + a * f);
+            // Symmetric (erf): one width, `s1 = s2`, whose column is the sum; no s2 column.
+            let j = if symmetric {
+                [1.0, f, a * d0, a * (d1 + d2), 0.0]
+            } else {
+                [1.0, f, a * d0, a * d1, a * d2]
+            };
+            let mut k = 0;
+            for row in 0..5 {
+                for col in row..5 {
+                    acc[k] += j[row] * j[col];
+                    k += 1;
+                }
+                jr[row] += j[row] * r;
             }
-        }
-        jtr += j * r;
+            // The tails' (1, …) column sums are added below; keep only the rise's here.
+            r
+        };
+        sum_r += r;
         rss += r * r;
-        if let Some(rp) = r_prev {
-            let dr: f64 = r - rp;
+        if !r_prev.is_nan() {
+            let dr = r - r_prev;
             dw_num += dr * dr;
         }
-        r_prev = Some(r);
+        r_prev = r;
     }
+    let mut jtj = Matrix5::zeros();
+    let mut k = 0;
+    for row in 0..5 {
+        for col in row..5 {
+            jtj[(row, col)] = acc[k];
+            k += 1;
+        }
+    }
+    // Tail samples: (1, 0, …) below, (1, 1, 0, …) above.
+    let n_tail = t.len() as f64 - acc[0];
+    jtj[(0, 0)] += n_tail;
+    jtj[(0, 1)] += n_hi;
+    jtj[(1, 1)] += n_hi;
+    let mut jtr = Vector5::from(jr);
+    jtr[0] = sum_r;
+    jtr[1] += sum_r_hi;
     if symmetric {
         jtj[(4, 4)] = 1.0;
     }
@@ -545,7 +644,7 @@ fn fit_split_normal(
                 p = trial;
                 cur = next;
                 lambda = (lambda * 0.1).max(1e-12);
-                if small || gain <= 1e-10 * cur.rss {
+                if small || gain <= 1e-8 * cur.rss {
                     converged = true;
                     break;
                 }
@@ -647,6 +746,22 @@ mod tests {
         for &u in &[-1.0, 0.2, 1.5, 2.7] {
             let erf = 0.5 * (1.0 + libm::erf((u - t0) / (s * std::f64::consts::SQRT_2)));
             assert!((split_normal(u, t0, s, s).0 - erf).abs() < 1e-15);
+        }
+    }
+
+    #[test]
+    fn hart_tail_matches_erfc() {
+        for k in 0..=700 {
+            let x = k as f64 * 0.01;
+            let (q, pdf) = upper_tail(x);
+            let want = 0.5 * libm::erfc(x * std::f64::consts::FRAC_1_SQRT_2);
+            // Hart's approximation is good to 2e-16 absolute (measured; its relative error grows
+            // to 3e-9 at x = 7): the model is in units of the amplitude, whose records carry
+            // noise of 1e-3 or more, so the absolute error is what counts.
+            assert!((q - want).abs() <= 1e-15, "x = {x}: {q} vs {want}");
+            assert!((q - want).abs() <= 1e-8 * want, "x = {x}: {q} vs {want}");
+            let phi = FRAC_1_SQRT_2PI * (-0.5 * x * x).exp();
+            assert!((pdf - phi).abs() <= 1e-15 * phi);
         }
     }
 

@@ -8,7 +8,9 @@ use nalgebra::{DMatrix, DVector};
 use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use rand_xoshiro::Xoshiro256PlusPlus;
-use shockdic::metrics::{estimate_rise, find_plateau, PlateauConfig, RiseMethod};
+use shockdic::metrics::{
+    estimate_rise, estimate_rise_with, find_plateau, PlateauConfig, RiseConfig, RiseMethod,
+};
 
 /// Draws per case: the scatter is then known to ~3 % (1/√(2·500)) and the mean bias to
 /// 0.045 scatters.
@@ -49,8 +51,6 @@ struct Case {
     t10: f64,
     /// Samples in the record.
     n: usize,
-    /// Whether the rise-time acceptance is asserted as well (reported always).
-    check_rise: bool,
 }
 
 fn shape_value(shape: Shape, x: f64, h: f64, t10: f64, rise: f64) -> f64 {
@@ -159,6 +159,7 @@ fn run_case(case: &Case, seed: u64) -> Vec<String> {
     let noise = Normal::new(0.0, case.noise * h).expect("valid sigma");
     let (mut err_a, mut err_r, mut se_a, mut se_r) = (vec![], vec![], vec![], vec![]);
     let (mut ref_a, mut ref_r) = (vec![], vec![]);
+    let (mut cross_a, mut cross_se) = (vec![], vec![]);
     let (mut fallbacks, mut erf_fits) = (0, 0);
     // The default plateau search takes the earliest window within 1.5× of the flattest; under
     // 2 % noise that can be a window still on a slow erf's top, which then fails the drift
@@ -189,6 +190,14 @@ fn run_case(case: &Case, seed: u64) -> Vec<String> {
         if matches!(est.method, RiseMethod::ErfFit(_)) {
             erf_fits += 1;
         }
+        // The crossing method on the same draw, for comparison only.
+        let crossing_only = RiseConfig {
+            model_fit: false,
+            ..RiseConfig::default()
+        };
+        let cr = estimate_rise_with(&t, &v, &plateau, &crossing_only).expect("crossing");
+        cross_a.push(cr.arrival_time_s - true10);
+        cross_se.push(cr.arrival_time_se_s);
         err_a.push(est.arrival_time_s - true10);
         err_r.push(est.rise_time_s - (true90 - true10));
         se_a.push(est.arrival_time_se_s);
@@ -228,6 +237,14 @@ fn run_case(case: &Case, seed: u64) -> Vec<String> {
     let (a, r) = (stats(&err_a), stats(&err_r));
     let (ra, rr) = (stats(&ref_a), stats(&ref_r));
     let (sea, ser) = (rms(&se_a), rms(&se_r));
+    let ca = stats(&cross_a);
+    println!(
+        "{}: the crossing method's arrival: bias {:+.2} ns, scatter {:.2} ns, stated se {:.2} ns",
+        case.name,
+        ca.mean * 1e9,
+        ca.sd * 1e9,
+        rms(&cross_se) * 1e9
+    );
     println!(
         "{}: arrival bias {:+.2} ns = {:+.3} scatter, scatter {:.2} ns = {:.3}× the true-model fit's \
          ({:.2} ns), stated se {:.2} ns = {:.3}× scatter; rise bias {:+.2} ns = {:+.3} scatter, \
@@ -262,11 +279,10 @@ fn run_case(case: &Case, seed: u64) -> Vec<String> {
     check(a.mean.abs() < MAX_BIAS_OVER_SCATTER * a.sd, "arrival bias");
     check(a.sd <= MAX_SCATTER_RATIO * ra.sd, "arrival scatter");
     check((sea / a.sd - 1.0).abs() < SE_RATIO_TOL, "arrival se");
-    if case.check_rise {
-        check(r.mean.abs() < MAX_BIAS_OVER_SCATTER * r.sd, "rise bias");
-        check(r.sd <= MAX_SCATTER_RATIO * rr.sd, "rise scatter");
-        check((ser / r.sd - 1.0).abs() < SE_RATIO_TOL, "rise se");
-    }
+    // The same acceptance holds for the rise time in every case.
+    check(r.mean.abs() < MAX_BIAS_OVER_SCATTER * r.sd, "rise bias");
+    check(r.sd <= MAX_SCATTER_RATIO * rr.sd, "rise scatter");
+    check((ser / r.sd - 1.0).abs() < SE_RATIO_TOL, "rise se");
     failures
 }
 
@@ -281,7 +297,6 @@ const CASES: [Case; 6] = [
         noise: 10.0 / 450.0,
         t10: 1.0e-6,
         n: 192,
-        check_rise: true,
     },
     Case {
         name: "erf 100 ns, 600 ns rise, 746 m/s, 1 %",
@@ -292,7 +307,6 @@ const CASES: [Case; 6] = [
         noise: 0.01,
         t10: 2.0e-6,
         n: 128,
-        check_rise: true,
     },
     Case {
         name: "erf 100 ns, 330 ns rise, 1150 m/s, 3 %",
@@ -303,7 +317,6 @@ const CASES: [Case; 6] = [
         noise: 0.03,
         t10: 1.5e-6,
         n: 128,
-        check_rise: true,
     },
     Case {
         name: "lazy S 20 ns, 500 ns rise, 500 m/s, 2 %",
@@ -317,7 +330,6 @@ const CASES: [Case; 6] = [
         noise: 0.02,
         t10: 0.4e-6,
         n: 128,
-        check_rise: true,
     },
     Case {
         name: "lazy S 100 ns, 900 ns rise, 500 m/s, 1 %",
@@ -331,7 +343,6 @@ const CASES: [Case; 6] = [
         noise: 0.01,
         t10: 1.5e-6,
         n: 128,
-        check_rise: true,
     },
     Case {
         name: "lazy S 100 ns, 300 ns rise, 1150 m/s, 3 %",
@@ -345,7 +356,6 @@ const CASES: [Case; 6] = [
         noise: 0.03,
         t10: 1.5e-6,
         n: 128,
-        check_rise: true,
     },
 ];
 

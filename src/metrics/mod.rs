@@ -7,11 +7,10 @@
 //!
 //! - **Hugoniot free-surface velocity** `u_fs,H`: the mean over the plateau that follows
 //!   the rise (see [`Plateau`] for how it is found and reported);
-//! - **arrival time** `t_a`: when `u_fs` reaches 10 % of `u_fs,H` (linear interpolation
-//!   between samples). To be robust against noise on the baseline, this is the upward
-//!   crossing that is followed by the rise: the last crossing of the 10 % level before the
-//!   plateau, which equals the first crossing for any monotonic rise;
-//! - **rise time** `Δt = t_90 − t_10` (10–90 %, same crossing rule);
+//! - **arrival time** `t_a`: when `u_fs` reaches 10 % of `u_fs,H`, from a least-squares fit of
+//!   a split-normal rise to the record (see [`rise`] for the model, its fallbacks to an erf and
+//!   to the crossing of the samples, and the sources);
+//! - **rise time** `Δt = t_90 − t_10` (10–90 %, same fit);
 //! - `u_p = u_fs,H / 2`; `U_s = h / (t_a − t_contact)`; stress `σ = ρ0 U_s u_p`;
 //!   strain `ε = u_p / U_s`; strain rate `ε̇ = σ / (Δt ρ0 U_s²)` (study eq. 5, after
 //!   Vogler et al. 2012), which equals `ε / Δt`;
@@ -19,10 +18,9 @@
 //!   steady shock `Δh = 3 C0 U_s Δt / (8 S u_p)` (Bland 1965; study eq. 3), both when the
 //!   Hugoniot `U_s = C0 + S u_p` of the material is given; the sample is thick enough when
 //!   `h ≥ Δh`;
-//! - uncertainties of the crossing times from the noise σ_b measured on the baseline before
-//!   arrival and the standard error of the plateau mean σ_H:
-//!   `σ_t(f) = √(σ_b² + (f σ_H)²) / |du_fs/dt|` at the crossing of level `f`, and
-//!   `σ_Δt = √(σ_t10² + σ_t90²)`.
+//! - uncertainties of arrival and rise time by the delta method from the fit's parameter
+//!   covariance (in the crossing fallback: `σ_t(f) = √(σ_b² + (f σ_H)²) / |du_fs/dt|` from the
+//!   baseline noise σ_b and the plateau mean's standard error σ_H, `σ_Δt = √(σ_t10² + σ_t90²)`).
 //!
 //! The study's Table 4 strain-rate column does not follow its own eq. 5 (it is 23–66 %
 //! higher than `σ / (Δt ρ0 U_s²)` computed from the same table); this module follows the

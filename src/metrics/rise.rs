@@ -45,7 +45,7 @@
 //!
 //! Measured on 500 white-noise draws per case (`tests/rise.rs`: erf and lazy-S rises of
 //! 300–1000 ns, 20 and 100 ns sampling, 1–3 % noise): the arrival's mean bias is below 0.13 of
-//! its scatter, the scatter 1.19–1.35 times that of a least-squares fit of the true shape, and
+//! its scatter, the scatter 1.21–1.35 times that of a least-squares fit of the true shape, and
 //! the stated errors of arrival and rise time within 12 % of the scatter.
 //!
 //! # Fallback: the crossing method

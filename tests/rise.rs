@@ -9,7 +9,8 @@ use rand::{RngExt, SeedableRng};
 use rand_distr::{Distribution, Normal};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use shockdic::metrics::{
-    estimate_rise, estimate_rise_with, find_plateau, PlateauConfig, RiseConfig, RiseMethod,
+    estimate_rise, estimate_rise_with, find_plateau, FitFailure, PlateauConfig, RiseConfig,
+    RiseMethod,
 };
 
 /// Draws per case: the scatter is then known to ~3 % (1/√(2·500)) and the mean bias to
@@ -367,4 +368,53 @@ fn monte_carlo_bias_scatter_and_stated_errors() {
         .flat_map(|(k, case)| run_case(case, 20_000 + k as u64))
         .collect();
     assert!(failures.is_empty(), "{failures:#?}");
+}
+
+/// Which method a record gets: the fit where the model describes it within its noise, the
+/// crossing (exact up to interpolation) on a noise-free record of another shape.
+#[test]
+fn method_follows_the_record() {
+    let t = times(128, 100e-9);
+    let estimate = |v: &[f64]| {
+        let plateau = find_plateau(&t, v, &PlateauConfig::default()).expect("plateau");
+        estimate_rise(&t, v, &plateau).expect("rise")
+    };
+    let erf = erf_profile(&t, 746.0, 2.0e-6, 600e-9);
+    let clean = estimate(&erf);
+    assert_eq!(clean.method, RiseMethod::SplitNormalFit);
+    // The model is exact for an erf: the fit recovers it to rounding, at 100 ns sampling where
+    // the crossing's interpolation errs by up to dt²/8·|u''/u'| ≈ 10 ns.
+    const EXACT_TOL_S: f64 = 1e-12;
+    assert!((clean.arrival_time_s - 2.0e-6).abs() < EXACT_TOL_S);
+    assert!((clean.rise_time_s - 600e-9).abs() < EXACT_TOL_S);
+    assert_eq!(
+        estimate(&add_noise(&erf, 7.46, 5)).method,
+        RiseMethod::SplitNormalFit
+    );
+    // A noise-free tanh is not a split normal. Sampled every 10 ns its residuals are smooth and
+    // the test rejects the fit: the crossing is exact there to dt²/8·|u''/u'| < 0.1 ns.
+    let (tm, tau) = (2.3e-6, 150e-9);
+    let tanh = |t: &[f64]| -> Vec<f64> {
+        t.iter()
+            .map(|&x| 373.0 * (1.0 + ((x - tm) / tau).tanh()))
+            .collect()
+    };
+    let dense = times(1000, 10e-9);
+    let plateau = find_plateau(&dense, &tanh(&dense), &PlateauConfig::default()).expect("plateau");
+    let e = estimate_rise(&dense, &tanh(&dense), &plateau).expect("rise");
+    assert_eq!(e.method, RiseMethod::Crossing(FitFailure::LackOfFit));
+    // Sampled every 100 ns, only a few samples carry residuals and the test cannot see the
+    // misfit: the fit is kept, and it is closer to the truth than the crossing is (2 vs 11 ns).
+    let coarse = tanh(&t);
+    let e = estimate(&coarse);
+    assert_eq!(e.method, RiseMethod::SplitNormalFit);
+    let plateau = find_plateau(&t, &coarse, &PlateauConfig::default()).expect("plateau");
+    let crossing_only = RiseConfig {
+        model_fit: false,
+        ..RiseConfig::default()
+    };
+    let c = estimate_rise_with(&t, &coarse, &plateau, &crossing_only).expect("crossing");
+    let (t10, rise) = (tm - tau * 0.8f64.atanh(), 2.0 * tau * 0.8f64.atanh());
+    assert!((e.arrival_time_s - t10).abs() < (c.arrival_time_s - t10).abs());
+    assert!((e.rise_time_s - rise).abs() < (c.rise_time_s - rise).abs());
 }

@@ -38,8 +38,10 @@
 //! lack-of-fit test: a Durbin–Watson statistic of the time-ordered residuals more than
 //! [`RiseConfig::lack_of_fit_sigmas`] standard deviations (`2/√n`) below its white-noise value
 //! 2, while the residual RMS exceeds [`RiseConfig::misfit_floor_fraction`] of the amplitude.
-//! Noise-free or nearly noise-free records of other shapes (tanh, piecewise linear) therefore
-//! keep the crossing, which is exact for them up to interpolation; so do records whose noise is
+//! Densely sampled noise-free records of other shapes (tanh, piecewise linear) therefore keep
+//! the crossing, which is exact for them up to interpolation (at coarse sampling only a few
+//! residuals are non-zero, the test cannot see the misfit, and the fit, which is then the
+//! closer of the two, is kept: `tests/rise.rs`); so do records whose noise is
 //! strongly correlated in time (velocities differentiated from a smoothing spline), for which
 //! neither the white-noise covariance nor the test holds.
 //!

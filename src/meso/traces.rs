@@ -33,6 +33,7 @@ use super::histogram::VelocityField;
 use super::stats::{quantile_sorted, select_median, smooth3};
 use super::{Fields, MesoConfig};
 use crate::error::{Error, Result};
+use crate::metrics::rise::RiseMethod;
 use crate::metrics::{estimate_rise, find_plateau, PlateauConfig};
 
 /// Fewest valid frames a point's record needs, whatever the fraction: a baseline, a rise and a
@@ -122,6 +123,12 @@ pub struct PointCounts {
     pub multi_front: usize,
     /// Estimated points whose shock-train test was undetermined (too noisy).
     pub multi_front_undetermined: usize,
+    /// Estimated points whose rise came from the split-normal fit ([`RiseMethod`]).
+    pub rise_split_normal_fit: usize,
+    /// Estimated points whose rise came from the symmetric erf fit (the split normal failed).
+    pub rise_erf_fit: usize,
+    /// Estimated points whose rise came from the sample crossings (no fit could be trusted).
+    pub rise_crossing: usize,
 }
 
 /// Spread of a per-point time over the estimated points (NaN when none).
@@ -270,6 +277,7 @@ struct PointResult {
     plateau_mps: f64,
     multi: MultiFront,
     overshoot_s: f64,
+    method: Option<RiseMethod>,
 }
 
 impl PointResult {
@@ -283,6 +291,7 @@ impl PointResult {
             plateau_mps: f64::NAN,
             multi: MultiFront::Undetermined,
             overshoot_s: f64::NAN,
+            method: None,
         }
     }
 }
@@ -372,6 +381,12 @@ pub fn point_traces(
             PointStatus::NoPlateau => counts.no_plateau += 1,
             PointStatus::NoRise => counts.no_rise += 1,
             PointStatus::GapInRise => counts.gap_in_rise += 1,
+        }
+        match r.method {
+            Some(RiseMethod::SplitNormalFit) => counts.rise_split_normal_fit += 1,
+            Some(RiseMethod::ErfFit(_)) => counts.rise_erf_fit += 1,
+            Some(RiseMethod::Crossing(_)) => counts.rise_crossing += 1,
+            None => {}
         }
         if r.status == PointStatus::Estimated {
             match r.multi {
@@ -530,6 +545,7 @@ fn reduce_point(
         plateau_mps: rise.plateau_mps,
         multi,
         overshoot_s,
+        method: Some(rise.method),
     }
 }
 

@@ -136,12 +136,20 @@ fn transverse_lines(out: &mut String, t: &Value) {
     }
     let _ = writeln!(
         out,
-        "- mean T peak {} m/s at {} ns ({} % of the normal plateau); bias-corrected peak {} m/s over a noise floor of {} m/s",
+        "- mean T peak {} m/s at {} ns ({} % of the normal plateau); noise floor of mean T {} m/s \
+         (σ of Vx, Vy before arrival: {}, {} m/s)",
         f(&t["peak_mps"], 1.0, 2),
         f(&t["peak_time_s"], 1e9, 0),
         f(&t["peak_percent_of_plateau"], 1.0, 2),
-        f(&t["peak_corrected_mps"], 1.0, 2),
         f(&t["noise_floor_mps"], 1.0, 2),
+        f(&t["noise_sigma_vx_mps"], 1.0, 2),
+        f(&t["noise_sigma_vy_mps"], 1.0, 2),
+    );
+    let _ = writeln!(
+        out,
+        "- RMS T at the peak frame {} m/s, corrected for the noise (E[T²] = |μ|² + σx² + σy²): {} m/s",
+        f(&t["peak_rms_mps"], 1.0, 2),
+        f(&t["peak_corrected_mps"], 1.0, 2),
     );
     let _ = writeln!(
         out,

@@ -1,5 +1,5 @@
 //! The whole measuring chain on a bundled scene, the same three steps as
-//! `shockdic synth` → `shockdic calibrate` → `shockdic process`:
+//! `shockdic synth` → `shockdic calibrate` → `shockdic process` → `shockdic report --truth`:
 //!
 //! ```sh
 //! cargo run --release --example pipeline                 # synthetic/small-plane-wave.toml
@@ -9,7 +9,8 @@
 //! It renders the scene's frame stacks and calibration views (with their truth), calibrates
 //! the cameras from the views, reduces the frames to fields, a profile and its shock metrics,
 //! and prints those metrics beside those of the true mean profile over the whole common view
-//! (`truth/profile.csv`; `--example validate` compares over the same window, point by point).
+//! (`truth/profile.csv`; `--example validate` compares over the same window, point by point);
+//! then writes the mesoscale report with its truth comparison (`OUT/process/report/`).
 use std::path::PathBuf;
 
 use shockdic::calibration::{calibrate_dir, CalibrationConfig, Target};
@@ -118,6 +119,19 @@ fn main() -> anyhow::Result<()> {
         "results: {} (fields/, profile.csv, report.json, process.json); peak memory {:.0} MB",
         processed.display(),
         summary.peak_memory_bytes as f64 / 1e6
+    );
+    let rep = shockdic::report::report(
+        &[processed],
+        &shockdic::report::ReportConfig {
+            truth: shockdic::report::TruthChoice::Dir(exp.join("truth")),
+            progress: true,
+            ..Default::default()
+        },
+    )?;
+    println!(
+        "report: {} figures, stats.json and report.md in {}",
+        rep.figures.len(),
+        rep.dir.display()
     );
     Ok(())
 }

@@ -53,6 +53,8 @@ fn fixture() -> &'static Fixture {
             .arg(exp.join("truth/calib.json"))
             .arg("-o")
             .arg(&processed)
+            // The composite's Hugoniot (Table 4's fit), for Bland's thickness and η.
+            .args(["--c0", "2900", "--s", "1.49"])
             .assert()
             .success();
         let simulated = dir.path().join("sim");
@@ -294,6 +296,7 @@ fn several_folders_are_fitted_together() {
         "us_up.png",
         "rise_vs_stress.png",
         "stress_vs_strain_rate.png",
+        "viscosity_vs_stress.png",
         "profile_1.png",
     ] {
         assert!(

@@ -558,18 +558,34 @@ fn normal_figures(w: &mut Writer, k: usize, e: &ExperimentReport) -> Result<()> 
         if hs.is_empty() {
             continue;
         }
-        let list = hs
+        let mut list: Vec<Series> = hs
             .iter()
-            .map(|h| {
+            .enumerate()
+            .map(|(i, h)| {
                 let (x, y) = density(h);
-                series(
-                    &format!("t = {:.0} ns", h.time_s * NS),
-                    x,
-                    y,
-                    SeriesKind::Step,
-                )
+                let mut s = series(&format!("t = {:.0} ns", h.time_s * NS), x, y, SeriesKind::Step);
+                s.colour = Some(i);
+                s
             })
             .collect();
+        // The truth's Vz histograms at the same times, dashed in the same colours.
+        if let Some(tr) = &e.truth {
+            for (i, h) in hs.iter().enumerate() {
+                let twin = tr
+                    .stats
+                    .histograms
+                    .iter()
+                    .find(|x| x.field == VelocityField::Vz && x.time_s == h.time_s);
+                if let Some(th) = twin {
+                    let (x, y) = density(th);
+                    let centres: Vec<f64> = x.windows(2).map(|w| 0.5 * (w[0] + w[1])).collect();
+                    let label = format!("truth, t = {:.0} ns", th.time_s * NS);
+                    let mut s = series(&label, centres, y, SeriesKind::Dashed);
+                    s.colour = Some(i);
+                    list.push(s);
+                }
+            }
+        }
         let (file, label) = match field {
             VelocityField::Vz => (format!("histograms_{k}.png"), "Vz"),
             VelocityField::VzFiltered => (format!("histograms_filtered_{k}.png"), "Vz filtered"),
@@ -584,7 +600,10 @@ fn normal_figures(w: &mut Writer, k: usize, e: &ExperimentReport) -> Result<()> 
             &file,
             Some(k),
             Section::Normal,
-            format!("Histograms of {label} normalised by its spatial mean at the times of interest (study Fig. 5)."),
+            format!(
+                "Histograms of {label} normalised by its spatial mean at the times of interest (study Fig. 5){}.",
+                if e.truth.is_some() { "; dashed: the truth's Vz at the same points and times" } else { "" }
+            ),
             c,
         )?;
     }

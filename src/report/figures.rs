@@ -70,11 +70,24 @@ fn axis(label: &str) -> Axis {
     }
 }
 
-fn log_axis(label: &str) -> Axis {
+/// A log axis over the whole decades that hold `values`, so that a narrow span of data still
+/// gets decade and 2–5 ticks.
+fn log_axis(label: &str, values: &[f64]) -> Axis {
+    let (lo, hi) = values
+        .iter()
+        .filter(|v| v.is_finite() && **v > 0.0)
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+            (a.min(v), b.max(v))
+        });
+    let range = (lo.is_finite() && hi.is_finite()).then(|| {
+        let a = 10f64.powf(lo.log10().floor());
+        let b = 10f64.powf(hi.log10().ceil());
+        (a, if b > a { b } else { 10.0 * a })
+    });
     Axis {
         label: label.into(),
         log: true,
-        range: None,
+        range,
     }
 }
 
@@ -366,7 +379,7 @@ fn fit_figures(w: &mut Writer, exps: &[ExperimentReport], fit: &FitReport) -> Re
                 (p.min(v), q.max(v))
             });
         let xs: Vec<f64> = (0..=20)
-            .map(|i| lo * 0.8 * ((hi * 1.25) / (lo * 0.8)).powf(i as f64 / 20.0))
+            .map(|i| lo / 1.05 * ((hi * 1.05) / (lo / 1.05)).powf(i as f64 / 20.0))
             .collect();
         let ys = xs.iter().map(|v| 10f64.powf(a + b * v.log10())).collect();
         (xs, ys)
@@ -375,8 +388,8 @@ fn fit_figures(w: &mut Writer, exps: &[ExperimentReport], fit: &FitReport) -> Re
     let (fx, fy) = power(&sigma, r.a, r.b);
     let mut c = chart(
         "Rise time against shock stress".into(),
-        log_axis("shock stress σ (GPa)"),
-        log_axis("rise time Δt (ns)"),
+        log_axis("shock stress σ (GPa)", &sigma),
+        log_axis("rise time Δt (ns)", &rise),
         vec![
             series("experiments", sigma.clone(), rise, SeriesKind::Points),
             series("power-law fit", fx, fy, SeriesKind::Line),
@@ -386,7 +399,6 @@ fn fit_figures(w: &mut Writer, exps: &[ExperimentReport], fit: &FitReport) -> Re
         "log10 Δt[ns] = {:.3} {:+.3} log10 σ[GPa]",
         r.a, r.b
     )];
-    c.legend = LegendPos::TopRight;
     w.chart(
         "rise_vs_stress.png",
         None,
@@ -400,8 +412,8 @@ fn fit_figures(w: &mut Writer, exps: &[ExperimentReport], fit: &FitReport) -> Re
     let (fx, fy) = power(&rate, q.a, q.b);
     let mut c = chart(
         "Shock stress against strain rate".into(),
-        log_axis("strain rate ε̇ (1/s)"),
-        log_axis("shock stress σ (GPa)"),
+        log_axis("strain rate ε̇ (1/s)", &rate),
+        log_axis("shock stress σ (GPa)", &sigma),
         vec![
             series("experiments", rate, sigma.clone(), SeriesKind::Points),
             series("power-law fit", fx, fy, SeriesKind::Line),
@@ -552,60 +564,75 @@ fn normal_figures(w: &mut Writer, k: usize, e: &ExperimentReport) -> Result<()> 
             cols,
         ),
     )?;
-    // Normalised histograms, one figure per field.
-    for field in [VelocityField::Vz, VelocityField::VzFiltered] {
-        let hs: Vec<&HistogramStats> = st.histograms.iter().filter(|h| h.field == field).collect();
+    // Normalised histograms, one figure per field (and the truth's, on the same times).
+    let truth_hs: Vec<&HistogramStats> = e
+        .truth
+        .as_ref()
+        .map(|tr| {
+            tr.stats
+                .histograms
+                .iter()
+                .filter(|h| h.field == VelocityField::Vz)
+                .collect()
+        })
+        .unwrap_or_default();
+    let sets = [
+        (
+            st.histograms
+                .iter()
+                .filter(|h| h.field == VelocityField::Vz)
+                .collect::<Vec<_>>(),
+            format!("histograms_{k}.png"),
+            "Vz",
+            "",
+        ),
+        (
+            st.histograms
+                .iter()
+                .filter(|h| h.field == VelocityField::VzFiltered)
+                .collect(),
+            format!("histograms_filtered_{k}.png"),
+            "Vz filtered",
+            "",
+        ),
+        (
+            truth_hs,
+            format!("histograms_truth_{k}.png"),
+            "Vz",
+            " — truth at the same points",
+        ),
+    ];
+    for (hs, file, label, what) in sets {
         if hs.is_empty() {
             continue;
         }
-        let mut list: Vec<Series> = hs
+        let list: Vec<Series> = hs
             .iter()
-            .enumerate()
-            .map(|(i, h)| {
+            .map(|h| {
                 let (x, y) = density(h);
-                let mut s = series(&format!("t = {:.0} ns", h.time_s * NS), x, y, SeriesKind::Step);
-                s.colour = Some(i);
+                let mut s = series(
+                    &format!("t = {:.0} ns", h.time_s * NS),
+                    x,
+                    y,
+                    SeriesKind::Step,
+                );
+                // One colour per time of interest, the same in every histogram figure.
+                s.colour = st.times_s.iter().position(|&t| t == h.time_s);
                 s
             })
             .collect();
-        // The truth's Vz histograms at the same times, dashed in the same colours.
-        if let Some(tr) = &e.truth {
-            for (i, h) in hs.iter().enumerate() {
-                let twin = tr
-                    .stats
-                    .histograms
-                    .iter()
-                    .find(|x| x.field == VelocityField::Vz && x.time_s == h.time_s);
-                if let Some(th) = twin {
-                    let (x, y) = density(th);
-                    let centres: Vec<f64> = x.windows(2).map(|w| 0.5 * (w[0] + w[1])).collect();
-                    let label = format!("truth, t = {:.0} ns", th.time_s * NS);
-                    let mut s = series(&label, centres, y, SeriesKind::Dashed);
-                    s.colour = Some(i);
-                    list.push(s);
-                }
-            }
-        }
-        let (file, label) = match field {
-            VelocityField::Vz => (format!("histograms_{k}.png"), "Vz"),
-            VelocityField::VzFiltered => (format!("histograms_filtered_{k}.png"), "Vz filtered"),
-        };
         let c = chart(
-            format!("{name}: {label} normalised by its spatial mean"),
+            format!("{name}: {label} normalised by its spatial mean{what}"),
             axis(&format!("{label} / mean {label} (1)")),
             axis("probability density (1)"),
             list,
         );
-        w.chart(
-            &file,
-            Some(k),
-            Section::Normal,
-            format!(
-                "Histograms of {label} normalised by its spatial mean at the times of interest (study Fig. 5){}.",
-                if e.truth.is_some() { "; dashed: the truth's Vz at the same points and times" } else { "" }
-            ),
-            c,
-        )?;
+        let caption = if what.is_empty() {
+            format!("Histograms of {label} normalised by its spatial mean at the times of interest (study Fig. 5).")
+        } else {
+            "The same histograms of the truth's Vz at the same material points and times: the difference of widths is the DIC's blur and noise.".to_owned()
+        };
+        w.chart(&file, Some(k), Section::Normal, caption, c)?;
     }
     let h = &st.heterogeneity;
     let t: Vec<f64> = h.t_s.iter().map(|x| x * NS).collect();

@@ -15,6 +15,8 @@
 //! process` (frame stacks → fields, profile, report).
 //! Beside it, and never imported by the measuring side: the 2-D shock solver and the
 //! synthetic renderer that turns its free-surface motion into speckle images with known truth.
+//! [`demo`] closes the loop: solver → synth → calibrate → process → report, each stage's
+//! output compared with the truth; the only module that uses both sides.
 //!
 //! # Conventions
 //!
@@ -37,6 +39,7 @@
 
 pub mod calibration;
 pub mod correlation;
+pub mod demo;
 pub mod error;
 pub mod filter;
 pub mod io;

@@ -119,6 +119,13 @@ enum Command {
     /// Writes DIR/stats.json, DIR/report.md and DIR/figures/*.png (DIR: OUT/report/ of the
     /// first folder unless -o) and prints one row of shock metrics per folder.
     Report(ReportArgs),
+    /// The closed loop on a bundled scene: synth (the solver when the scene's motion is
+    /// `source = "solver"`) → calibrate → process → report --truth, then one table of each
+    /// stage's wall time and its errors against the truth.
+    ///
+    /// Writes DIR/experiment/ (with calib.json), DIR/process/ (with report/), DIR/demo.json
+    /// and DIR/demo.md; prints the table.
+    Demo(DemoArgs),
     /// Us–up and power-law fits across several experiments.
     Fit {
         /// CSV with columns name, up_mps, shock_velocity_mps, stress_pa, rise_time_s,
@@ -671,6 +678,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Process(a) => process(a, quiet),
         Command::Correlate(a) => correlate(a, quiet),
         Command::Report(a) => report(a, quiet),
+        Command::Demo(a) => demo(a, quiet),
         Command::Spline {
             input,
             output,
@@ -909,6 +917,45 @@ fn report(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
             "report: {} figures, stats.json and report.md in {}",
             out.figures.len(),
             out.dir.display()
+        );
+    }
+    Ok(())
+}
+
+#[derive(clap::Args)]
+struct DemoArgs {
+    /// Output folder (created; default target/demo).
+    #[arg(short, long, default_value = "target/demo")]
+    output: PathBuf,
+    /// Scene file (default synthetic/demo.toml, or synthetic/demo-quick.toml with --quick).
+    #[arg(long)]
+    scene: Option<PathBuf>,
+    /// The quick scene: fewer frames, a coarser solver, fewer calibration views (≈ 10 s).
+    #[arg(long)]
+    quick: bool,
+}
+
+fn demo(a: DemoArgs, quiet: bool) -> anyhow::Result<()> {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let scene = a.scene.unwrap_or_else(|| {
+        root.join("synthetic").join(if a.quick {
+            "demo-quick.toml"
+        } else {
+            "demo.toml"
+        })
+    });
+    let cfg = shockdic::demo::DemoConfig {
+        scene: scene.clone(),
+        output: a.output,
+        progress: !quiet,
+    };
+    let r = shockdic::demo::demo(&cfg).with_context(|| format!("demo {}", scene.display()))?;
+    out!("{}", r.table());
+    if !quiet {
+        eprintln!(
+            "demo: {:.1} s in all; demo.json, demo.md and every stage's output in {}",
+            r.wall.total_s,
+            cfg.output.display()
         );
     }
     Ok(())

@@ -563,7 +563,12 @@ fn normal_figures(w: &mut Writer, k: usize, e: &ExperimentReport) -> Result<()> 
             .enumerate()
             .map(|(i, h)| {
                 let (x, y) = density(h);
-                let mut s = series(&format!("t = {:.0} ns", h.time_s * NS), x, y, SeriesKind::Step);
+                let mut s = series(
+                    &format!("t = {:.0} ns", h.time_s * NS),
+                    x,
+                    y,
+                    SeriesKind::Step,
+                );
                 s.colour = Some(i);
                 s
             })

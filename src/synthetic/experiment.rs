@@ -464,6 +464,20 @@ fn bar(show: bool, len: u64, what: &str) -> ProgressBar {
 pub fn synth_file(scene_path: &Path, out: &Path, opts: &SynthOptions) -> Result<SynthSummary> {
     opts.format.ensure_available()?;
     let (exp, text) = Experiment::from_file(scene_path, opts.show_progress)?;
+    synth_experiment(&exp, &text, scene_path, out, opts)
+}
+
+/// [`synth_file`] for an experiment already built from the scene at `scene_path` (whose
+/// text is `text`): the closed loop builds it once, runs the solver once, and keeps it for
+/// the truth comparison.
+pub fn synth_experiment(
+    exp: &Experiment,
+    text: &str,
+    scene_path: &Path,
+    out: &Path,
+    opts: &SynthOptions,
+) -> Result<SynthSummary> {
+    opts.format.ensure_available()?;
     let cams = &exp.scene.cameras;
     let nframes = exp.times.len();
     let ncam = exp.rig.len();
@@ -629,8 +643,8 @@ pub fn synth_file(scene_path: &Path, out: &Path, opts: &SynthOptions) -> Result<
     )
     .map_err(|e| Error::io(&rpath, e))?;
     let spath = truth.join("scene.toml");
-    std::fs::write(&spath, &text).map_err(|e| Error::io(&spath, e))?;
-    write_truth_fields(&exp, &truth, opts.format)?;
+    std::fs::write(&spath, text).map_err(|e| Error::io(&spath, e))?;
+    write_truth_fields(exp, &truth, opts.format)?;
     Ok(SynthSummary {
         frames: nframes,
         cameras: ncam,

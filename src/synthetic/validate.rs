@@ -277,3 +277,125 @@ pub fn compare(
 fn measured(text: &str, path: &Path) -> Result<ShockMetrics> {
     serde_json::from_str(text).map_err(|e| Error::format(path, e.to_string()))
 }
+
+/// RMS errors of one velocity component in the two phases of the shock, raw and after the
+/// non-local filter, m/s (NaN where no point-frame falls in the phase or the field is absent).
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct PhaseErrors {
+    /// On the rise: point-frames whose true Vz lies between 10 % and 90 % of the point's
+    /// maximum.
+    pub rise_rms_mps: f64,
+    /// On the plateau: true Vz at or above 90 % of the point's maximum.
+    pub plateau_rms_mps: f64,
+    /// The filtered field on the rise.
+    pub rise_filtered_rms_mps: f64,
+    /// The filtered field on the plateau.
+    pub plateau_filtered_rms_mps: f64,
+}
+
+/// Per-component RMS errors of a `process` output against the truth at its points, over the
+/// points valid in every frame (the same points [`compare`] uses).
+#[derive(Debug, Clone, Serialize)]
+pub struct FieldErrors {
+    /// RMS error of U, V, W over every frame, m.
+    pub displacement_rms_m: [f64; 3],
+    /// Vx, Vy, Vz by phase.
+    pub velocity: [PhaseErrors; 3],
+    /// Point-frames on the rise and on the plateau.
+    pub samples: [usize; 2],
+    /// Points compared.
+    pub points: usize,
+}
+
+/// Displacement and velocity errors of the `process` output in `out` against the truth of
+/// `experiment` (rendered into `expdir`), split into rise and plateau by each point's own
+/// true Vz: a solver-driven surface reaches its plateau at different times and heights
+/// over the beads, so one global threshold would mix the phases.
+pub fn field_errors(experiment: &Experiment, expdir: &Path, out: &Path) -> Result<FieldErrors> {
+    let truth = truth_at_points(experiment, expdir, out)?;
+    let [nt, ny, nx] = truth.shape;
+    let np = nx * ny;
+    let b = open_bundle(out.join("fields")).or_else(|_| open_bundle(out.join("fields.h5")))?;
+    let flat = |name: &str| -> Result<Vec<f64>> { Ok(b.read_f64(name)?.into_iter().collect()) };
+    let disp = [flat("U")?, flat("V")?, flat("W")?];
+    let raw = [flat("Vx")?, flat("Vy")?, flat("Vz")?];
+    let filtered = [
+        flat("Vx_filtered").ok(),
+        flat("Vy_filtered").ok(),
+        flat("Vz_filtered").ok(),
+    ];
+    // Sums of squares: [component][phase][raw, filtered], and the displacement's.
+    let mut e2 = [[[0.0f64; 2]; 2]; 3];
+    let mut n = [0usize; 2];
+    let (mut d2, mut nd) = ([0.0f64; 3], 0usize);
+    let mut points = 0usize;
+    for q in 0..np {
+        if !truth.valid[q] {
+            continue;
+        }
+        points += 1;
+        let vmax = (0..nt)
+            .map(|k| truth.velocity_mps[2][k * np + q])
+            .fold(0.0, f64::max);
+        for k in 0..nt {
+            let i = k * np + q;
+            for (c, d) in d2.iter_mut().enumerate() {
+                *d += (disp[c][i] - truth.displacement_m[c][i]).powi(2);
+            }
+            nd += 1;
+            if vmax <= 0.0 {
+                continue;
+            }
+            let f = truth.velocity_mps[2][i] / vmax;
+            let phase = if f >= 0.9 {
+                1
+            } else if f > 0.1 {
+                0
+            } else {
+                continue;
+            };
+            n[phase] += 1;
+            for c in 0..3 {
+                let tv = truth.velocity_mps[c][i];
+                e2[c][phase][0] += (raw[c][i] - tv).powi(2);
+                if let Some(fv) = &filtered[c] {
+                    e2[c][phase][1] += (fv[i] - tv).powi(2);
+                }
+            }
+        }
+    }
+    if points == 0 {
+        return Err(Error::format(
+            out,
+            "truth comparison: no point is valid in every frame",
+        ));
+    }
+    let rms = |e: f64, n: usize| {
+        if n == 0 {
+            f64::NAN
+        } else {
+            (e / n as f64).sqrt()
+        }
+    };
+    let velocity = std::array::from_fn(|c| {
+        let fil = |phase: usize| {
+            if filtered[c].is_some() {
+                rms(e2[c][phase][1], n[phase])
+            } else {
+                f64::NAN
+            }
+        };
+        PhaseErrors {
+            rise_rms_mps: rms(e2[c][0][0], n[0]),
+            plateau_rms_mps: rms(e2[c][1][0], n[1]),
+            rise_filtered_rms_mps: fil(0),
+            plateau_filtered_rms_mps: fil(1),
+        }
+    });
+    Ok(FieldErrors {
+        displacement_rms_m: d2.map(|d| rms(d, nd)),
+        velocity,
+        samples: n,
+        points,
+    })
+}

@@ -930,7 +930,8 @@ struct DemoArgs {
     /// Scene file (default synthetic/demo.toml, or synthetic/demo-quick.toml with --quick).
     #[arg(long)]
     scene: Option<PathBuf>,
-    /// The quick scene: fewer frames, a coarser solver, fewer calibration views (≈ 10 s).
+    /// The quick scene: fewer frames, a coarser solver, smaller cameras, fewer calibration
+    /// views (under 30 s on two cores).
     #[arg(long)]
     quick: bool,
 }

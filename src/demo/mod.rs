@@ -796,3 +796,71 @@ impl DemoReport {
         s
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::calibration::camera::{Camera, Pose, StereoExtrinsics};
+    use nalgebra::Vector3;
+
+    fn rig(fx: f64, angle_deg: f64, baseline_m: f64) -> CalibrationFile {
+        let pose = Pose::from_rvec(
+            Vector3::new(0.0, angle_deg.to_radians(), 0.0),
+            Vector3::new(-baseline_m, 0.0, 0.0),
+        );
+        CalibrationFile {
+            cameras: vec![Camera::pinhole(fx, fx, 200, 150); 2],
+            stereo: Some(StereoExtrinsics::from_pose(&pose)),
+            rms_px: 0.01,
+            views: Vec::new(),
+            std: Default::default(),
+            stereo_angle_deg: Some(angle_deg),
+            skipped: Vec::new(),
+            warnings: Vec::new(),
+            solver: String::new(),
+        }
+    }
+
+    /// Rounding of the rotation angle through `acos` near 1, degrees.
+    const ANGLE_TOL_DEG: f64 = 1e-6;
+
+    #[test]
+    fn calibration_errors_are_the_known_offsets() {
+        let truth = rig(13_660.0, 15.6, 0.26);
+        let measured = rig(13_660.0 * 1.002, 15.7, 0.26 * 0.999);
+        let e = calibration_errors(&measured, &truth, Path::new("truth.json")).unwrap();
+        assert!((e.fx_error_percent - 0.2).abs() < 1e-9);
+        assert!((e.baseline_error_percent + 0.1).abs() < 1e-9);
+        assert!((e.stereo_rotation_error_deg - 0.1).abs() < ANGLE_TOL_DEG);
+        assert!((e.stereo_angle_deg.error - 0.1).abs() < 1e-12);
+        let same = calibration_errors(&truth, &truth, Path::new("truth.json")).unwrap();
+        assert!(same.stereo_rotation_error_deg < ANGLE_TOL_DEG);
+    }
+
+    #[test]
+    fn meso_rows_skip_times_without_a_truth_histogram() {
+        let h = |t: f64, field: &str, w: f64| json_hist(t, field, w);
+        let stats = serde_json::json!({
+            "times_s": [1e-6, 2e-6],
+            "histograms": [h(1e-6, "Vz", 0.5), h(1e-6, "Vz_filtered", 0.4),
+                           h(2e-6, "Vz", 0.1), h(2e-6, "Vz_filtered", 0.08)],
+            "arrival": {"p05_p95_s": 3e-7},
+            "transverse": {"peak_mps": 50.0},
+            "truth": {
+                "histograms": [h(2e-6, "Vz", 0.2)],
+                "arrival": {"p05_p95_s": 4e-7},
+                "transverse": {"peak_mps": 80.0},
+            },
+        });
+        let m = meso_errors(&stats);
+        assert_eq!(m.histogram_skipped_s, vec![1e-6]);
+        assert_eq!(m.histogram_std_normalized.len(), 1);
+        assert!((m.histogram_std_normalized[0].raw.error + 0.1).abs() < 1e-12);
+        assert!((m.histogram_std_normalized[0].filtered.error + 0.12).abs() < 1e-12);
+        assert!((m.transverse_peak_mps.error + 30.0).abs() < 1e-12);
+    }
+
+    fn json_hist(t: f64, field: &str, w: f64) -> Value {
+        serde_json::json!({"time_s": t, "field": field, "std_normalized": w})
+    }
+}

@@ -367,3 +367,44 @@ fn bad_input_is_refused_with_the_file_named() {
         .code(2)
         .stderr(predicate::str::contains("truth"));
 }
+
+/// The same folder with its fields as one `.h5` file reports the same statistics.
+#[cfg(feature = "hdf5")]
+#[test]
+fn an_h5_results_folder_reports_the_same_statistics() {
+    let f = fixture();
+    let h5 = f.exp.join("process-h5");
+    bin()
+        .args(["--quiet", "process"])
+        .arg(&f.exp)
+        .arg("--calib")
+        .arg(f.exp.join("truth/calib.json"))
+        .arg("-o")
+        .arg(&h5)
+        .args(["--c0", "2900", "--s", "1.49", "--format", "h5"])
+        .assert()
+        .success();
+    assert!(h5.join("fields.h5").is_file());
+    let (a, b) = (f.exp.join("report-npy"), f.exp.join("report-h5"));
+    for (dir, out) in [(&f.processed, &a), (&h5, &b)] {
+        bin()
+            .args(["--quiet", "report"])
+            .arg(dir)
+            .arg("-o")
+            .arg(out)
+            .assert()
+            .success();
+    }
+    let (sa, sb) = (json(&a.join("stats.json")), json(&b.join("stats.json")));
+    // Same data, same statistics: every key but the folder's own name and path.
+    for key in [
+        "times_s",
+        "histograms",
+        "arrival",
+        "points",
+        "transverse",
+        "metrics",
+    ] {
+        assert_eq!(sa[key], sb[key], "{key}");
+    }
+}

@@ -54,7 +54,8 @@ pub struct Source {
     pub metrics_json: serde_json::Value,
 }
 
-fn read_json(path: &Path) -> Result<serde_json::Value> {
+/// A JSON file, its errors naming the file.
+pub(crate) fn read_json(path: &Path) -> Result<serde_json::Value> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
     serde_json::from_str(&text).map_err(|e| Error::format(path, format!("not valid JSON: {e}")))
 }

@@ -15,14 +15,10 @@ use std::path::{Path, PathBuf};
 
 use nalgebra::{Matrix3, Vector3};
 
+use super::input::read_json;
 use crate::io::bundle::open_bundle;
 use crate::meso::Fields;
 use crate::{Error, Result};
-
-fn read_json(path: &Path) -> Result<serde_json::Value> {
-    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    serde_json::from_str(&text).map_err(|e| Error::format(path, format!("not valid JSON: {e}")))
-}
 
 fn mat(v: &serde_json::Value, path: &Path, what: &str) -> Result<Matrix3<f64>> {
     let mut m = Matrix3::zeros();

@@ -42,6 +42,7 @@ pub mod correlation;
 pub mod demo;
 pub mod error;
 pub mod filter;
+pub mod guards;
 pub mod io;
 pub mod kinematics;
 pub mod meso;

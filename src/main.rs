@@ -45,6 +45,11 @@ struct Cli {
     /// Silence progress bars, timing lines and notes on stderr.
     #[arg(long, global = true)]
     quiet: bool,
+    /// Accept physical inputs and results outside the field's plausible ranges (thickness
+    /// 0.1–100 mm, ρ0 100–25,000 kg/m³, frames 1 ns–1 ms apart, …) instead of refusing them
+    /// as a likely unit slip.
+    #[arg(long, global = true)]
+    no_guards: bool,
     #[command(subcommand)]
     command: Command,
 }
@@ -178,8 +183,10 @@ struct CalibrateArgs {
     /// Number of cameras (1 or 2).
     #[arg(long, default_value_t = 2)]
     cameras: usize,
-    /// Free distortion terms, a comma-separated subset of k1,k2,p1,p2,k3 ("none" for none).
-    #[arg(long, default_value = "k1,k2,p1,p2")]
+    /// Free distortion terms: "auto" (k1,k2,p1,p2, then every term these views do not
+    /// determine fixed at 0, said on stderr), a comma-separated subset of k1,k2,p1,p2,k3, or
+    /// "none".
+    #[arg(long, default_value = "auto")]
     free_dist: String,
     /// Also adjust the skew.
     #[arg(long)]
@@ -200,8 +207,14 @@ fn calibrate(a: CalibrateArgs, quiet: bool) -> anyhow::Result<()> {
         ..Default::default()
     };
     let mut free = [false; 5];
-    for t in a
-        .free_dist
+    let auto = a.free_dist.trim() == "auto";
+    let terms = if auto {
+        "k1,k2,p1,p2"
+    } else {
+        a.free_dist.as_str()
+    };
+    cfg.auto_distortion = auto;
+    for t in terms
         .split(',')
         .map(str::trim)
         .filter(|t| !t.is_empty() && *t != "none")
@@ -209,7 +222,11 @@ fn calibrate(a: CalibrateArgs, quiet: bool) -> anyhow::Result<()> {
         let k = ["k1", "k2", "p1", "p2", "k3"]
             .iter()
             .position(|n| *n == t)
-            .with_context(|| format!("--free-dist: unknown term `{t}` (use k1,k2,p1,p2,k3)"))?;
+            .with_context(|| {
+                format!(
+                    "--free-dist: unknown term `{t}` (use auto, none, or terms of k1,k2,p1,p2,k3)"
+                )
+            })?;
         free[k] = true;
     }
     cfg.bundle.free_distortion = free;
@@ -225,6 +242,11 @@ fn calibrate(a: CalibrateArgs, quiet: bool) -> anyhow::Result<()> {
     }
     for w in &out.warnings {
         eprintln!("warning: {w}");
+    }
+    if !quiet {
+        for n in &out.notes {
+            eprintln!("calibrate: {n}");
+        }
     }
     out.save(&a.output)?;
     if !quiet {
@@ -551,7 +573,7 @@ struct ProcessArgs {
     threads: usize,
 }
 
-fn process(a: ProcessArgs, quiet: bool) -> anyhow::Result<()> {
+fn process(a: ProcessArgs, quiet: bool, no_guards: bool) -> anyhow::Result<()> {
     use shockdic::kinematics::VelocitySmoothing;
     use shockdic::pipeline::{process, ProcessConfig};
     let roi = a
@@ -605,6 +627,7 @@ fn process(a: ProcessArgs, quiet: bool) -> anyhow::Result<()> {
             threads: a.threads,
         },
         progress: !quiet,
+        guards: !no_guards,
     };
     let out = a.output.clone().unwrap_or_else(|| a.expdir.join("process"));
     let summary = process(&a.expdir, &a.calib, &out, &cfg, |s| {
@@ -613,6 +636,9 @@ fn process(a: ProcessArgs, quiet: bool) -> anyhow::Result<()> {
         }
     })
     .with_context(|| format!("process {}", a.expdir.display()))?;
+    for w in &summary.metrics.warnings {
+        eprintln!("warning: {w}");
+    }
     if !quiet {
         let m = &summary.metrics;
         eprintln!(
@@ -675,7 +701,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Simulate(a) => simulate(a, quiet),
         Command::Bench(a) => bench(a, quiet),
         Command::Synth(a) => synth(a, quiet),
-        Command::Process(a) => process(a, quiet),
+        Command::Process(a) => process(a, quiet, cli.no_guards),
         Command::Correlate(a) => correlate(a, quiet),
         Command::Report(a) => report(a, quiet),
         Command::Demo(a) => demo(a, quiet),
@@ -697,13 +723,35 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             let table = Table::read(&profile)?;
             let t = table.column_f64("t")?;
             let ufs = table.column_f64("ufs")?;
+            // Non-positive values are refused by the metrics' own checks, naming the file.
+            if !cli.no_guards {
+                use shockdic::guards::{Range, DENSITY, THICKNESS};
+                if thickness > 0.0 {
+                    Range {
+                        name: "--thickness",
+                        ..THICKNESS
+                    }
+                    .require(thickness)?;
+                }
+                if rho0 > 0.0 {
+                    Range {
+                        name: "--rho0",
+                        ..DENSITY
+                    }
+                    .require(rho0)?;
+                }
+            }
             let cfg = MetricsConfig {
                 c0_mps: c0,
                 s,
                 contact_time_s: contact_time,
+                guards: !cli.no_guards,
                 ..MetricsConfig::new(thickness, rho0)
             };
             let m = analyze(&t, &ufs, &cfg).map_err(|e| e.in_file(&profile))?;
+            for w in &m.warnings {
+                eprintln!("warning: {w}");
+            }
             if json {
                 outln!("{}", serde_json::to_string_pretty(&m)?);
             } else {
@@ -729,6 +777,9 @@ fn run(cli: Cli) -> anyhow::Result<()> {
                     strain_rate_per_s: rate[i],
                 })
                 .collect();
+            if !cli.no_guards {
+                shockdic::metrics::fit::check_units(&list).map_err(|e| e.in_file(&experiments))?;
+            }
             let report = fit_experiments(&list).map_err(|e| e.in_file(&experiments))?;
             if json {
                 outln!("{}", serde_json::to_string_pretty(&report)?);

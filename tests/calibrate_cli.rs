@@ -163,3 +163,59 @@ fn differing_sizes_exit_2_naming_the_file() {
         .code(2)
         .stderr(predicate::str::contains("view_002.tif").and(predicate::str::contains("320x250")));
 }
+
+/// `--free-dist auto` (the default) on the study-like rig, whose cameras have k1 = 0.3 and
+/// −0.2 and no other distortion: the terms the views cannot determine (k2, p1, p2: at this
+/// focal length each moves the image corner by well under its own σ) are fixed at 0 and
+/// named, and the calibration stays within the same fx and baseline tolerance.
+#[test]
+fn free_dist_auto_fixes_the_undetermined_terms_and_says_so() {
+    let tmp = tempfile::tempdir().unwrap();
+    let rig = write_views(tmp.path(), 8, 3);
+    let out = tmp.path().join("calib.json");
+    let assert = Command::cargo_bin("shockdic")
+        .unwrap()
+        .arg("calibrate")
+        .arg(tmp.path())
+        .arg("--target")
+        .arg(target_path())
+        .arg("-o")
+        .arg(&out)
+        .assert()
+        .success();
+    let stderr = String::from_utf8_lossy(&assert.get_output().stderr).into_owned();
+    let c = CalibrationFile::load(&out).unwrap();
+    assert!(!c.notes.is_empty(), "no term fixed; stderr: {stderr}");
+    for n in &c.notes {
+        assert!(n.contains("--free-dist auto fixed"), "{n}");
+        assert!(stderr.contains(n.as_str()), "note not on stderr: {n}");
+    }
+    // k2 is 0 in both true cameras and not determined by 8 views through a 1.7° field.
+    assert!(
+        !c.free_distortion.iter().any(|t| t == "k2"),
+        "{:?}",
+        c.free_distortion
+    );
+    for cam in &c.cameras {
+        for k in 0..5 {
+            let fixed = !c
+                .free_distortion
+                .iter()
+                .any(|t| t == ["k1", "k2", "p1", "p2", "k3"][k]);
+            if fixed {
+                assert_eq!(cam.dist[k], 0.0);
+            }
+        }
+    }
+    assert!(
+        !c.warnings.iter().any(|w| w.contains("poorly determined")),
+        "{:?}",
+        c.warnings
+    );
+    for k in 0..2 {
+        let rel = c.cameras[k].fx / rig.cameras[k].0.fx - 1.0;
+        assert!(rel.abs() < CLI_FX_REL, "cam{k} fx rel err {rel}");
+    }
+    let baseline = rig.cameras[1].1.translation.norm();
+    assert!((c.stereo.unwrap().baseline_m() / baseline - 1.0).abs() < CLI_FX_REL);
+}

@@ -421,6 +421,13 @@ pub struct CalibrationFile {
     /// Optimizer report: termination reason and function evaluations.
     #[serde(default)]
     pub solver: String,
+    /// The distortion terms that were free in the final adjustment (of k1, k2, p1, p2, k3).
+    #[serde(default)]
+    pub free_distortion: Vec<String>,
+    /// Notes on choices the calibration made, e.g. the terms `--free-dist auto` fixed and
+    /// why.
+    #[serde(default)]
+    pub notes: Vec<String>,
 }
 
 impl CalibrationFile {

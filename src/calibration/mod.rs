@@ -62,6 +62,10 @@ pub struct CalibrationConfig {
     pub max_distortion_std_px: f64,
     /// Show an indicatif progress bar (detection per view, then the adjustment stages).
     pub show_progress: bool,
+    /// `--free-dist auto`: start from `bundle.free_distortion`; while a free term is not
+    /// determined — its value within 3 σ of zero in every camera — fix the least determined
+    /// one at 0 and adjust again. The terms fixed, and why, go to `notes`.
+    pub auto_distortion: bool,
 }
 
 impl Default for CalibrationConfig {
@@ -79,6 +83,7 @@ impl Default for CalibrationConfig {
             max_focal_rel_std: 2e-3,
             max_distortion_std_px: 0.1,
             show_progress: false,
+            auto_distortion: false,
         }
     }
 }
@@ -248,6 +253,114 @@ pub fn calibrate_points(
     let tpts = target.points();
     let stages = nc as u64 + 1 + cfg.bias_iterations as u64;
     let pb = progress_bar(cfg.show_progress, stages, "bundle adjustment");
+    let mut run = cfg.clone();
+    let mut report = adjust_views(&raw, &tpts, sizes, target, &run, &pb)?;
+    let mut notes = Vec::new();
+    if cfg.auto_distortion {
+        for _ in 0..5 {
+            let weak = undetermined_terms(&report, &run);
+            if weak.is_empty() {
+                break;
+            }
+            for (k, why) in weak {
+                run.bundle.free_distortion[k] = false;
+                notes.push(format!(
+                    "--free-dist auto fixed {} at 0: {why}",
+                    DISTORTION_TERMS[k]
+                ));
+            }
+            pb.inc_length(stages);
+            report = adjust_views(&raw, &tpts, sizes, target, &run, &pb)?;
+        }
+    }
+    pb.finish_and_clear();
+    let mut file = build_file(&names, skipped, &report, &run);
+    file.notes = notes;
+    Ok(file)
+}
+
+/// Names of the distortion coefficients, in `Camera::dist` order.
+pub const DISTORTION_TERMS: [&str; 5] = ["k1", "k2", "p1", "p2", "k3"];
+
+/// One-sigma and value effects of each distortion term at the image corner, px, per camera:
+/// `(σ_px, value_px)` for k1, k2, p1, p2, k3.
+fn distortion_effects(rep: &bundle::BundleReport) -> Vec<[(f64, f64); 5]> {
+    rep.state
+        .cameras
+        .iter()
+        .enumerate()
+        .map(|(c, cam)| {
+            let o = c * bundle::CAMERA_PARAMS;
+            let (w, h) = (cam.width as f64 - 1.0, cam.height as f64 - 1.0);
+            let r = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)]
+                .iter()
+                .map(|&(x, y)| ((x - cam.cx) / cam.fx).hypot((y - cam.cy) / cam.fy))
+                .fold(0.0, f64::max);
+            let effect = [r.powi(3), r.powi(5), 3.0 * r * r, 3.0 * r * r, r.powi(7)];
+            let mut out = [(0.0, 0.0); 5];
+            for k in 0..5 {
+                out[k] = (
+                    rep.std_full[o + 5 + k] * effect[k] * cam.fx,
+                    cam.dist[k].abs() * effect[k] * cam.fx,
+                );
+            }
+            out
+        })
+        .collect()
+}
+
+/// The free distortion term the views determine least, if it is not determined (see
+/// [`CalibrationConfig::auto_distortion`]), with the reason in words: the term whose
+/// largest significance over the cameras (value / σ, both as effects at the image corner)
+/// is the smallest, when that is below 3.
+fn undetermined_terms(rep: &bundle::BundleReport, cfg: &CalibrationConfig) -> Vec<(usize, String)> {
+    let effects = distortion_effects(rep);
+    let mut worst: Option<(usize, f64)> = None;
+    for k in (0..5).filter(|&k| cfg.bundle.free_distortion[k]) {
+        let z = effects
+            .iter()
+            .map(|e| {
+                if e[k].0 > 0.0 {
+                    e[k].1 / e[k].0
+                } else {
+                    f64::INFINITY
+                }
+            })
+            .fold(0.0, f64::max);
+        if z < 3.0 && worst.is_none_or(|(_, zw)| z < zw) {
+            worst = Some((k, z));
+        }
+    }
+    worst
+        .map(|(k, z)| {
+            let per_cam: Vec<String> = effects
+                .iter()
+                .enumerate()
+                .map(|(c, e)| format!("cam{c} {:.3} ± {:.3} px", e[k].1, e[k].0))
+                .collect();
+            (
+                k,
+                format!(
+                    "its effect at the image corner ({}) is within {z:.1} σ of zero: these views do \
+                     not determine it",
+                    per_cam.join(", ")
+                ),
+            )
+        })
+        .into_iter()
+        .collect()
+}
+
+/// Zhang per camera, single-camera adjustments, the joint adjustment, then the bias passes.
+fn adjust_views(
+    raw: &bundle::Observations,
+    tpts: &[Vector3<f64>],
+    sizes: &[(usize, usize)],
+    target: &Target,
+    cfg: &CalibrationConfig,
+    pb: &ProgressBar,
+) -> Result<bundle::BundleReport> {
+    let nc = cfg.cameras;
     // Per camera: Zhang, then a single-camera adjustment.
     let mut mono = Vec::with_capacity(nc);
     for c in 0..nc {
@@ -265,7 +378,7 @@ pub fn calibrate_points(
             poses,
             stereo: None,
         };
-        let rep = bundle::adjust(&tpts, &obs, &st, &cfg.bundle)?;
+        let rep = bundle::adjust(tpts, &obs, &st, &cfg.bundle)?;
         mono.push(rep.state);
         pb.inc(1);
     }
@@ -279,17 +392,16 @@ pub fn calibrate_points(
     } else {
         mono[0].clone()
     };
-    let mut report = bundle::adjust(&tpts, &raw, &state, &cfg.bundle)?;
+    let mut report = bundle::adjust(tpts, raw, &state, &cfg.bundle)?;
     state = report.state.clone();
     pb.inc(1);
     for _ in 0..cfg.bias_iterations {
-        let corrected = correct_bias(&raw, &state, target)?;
-        report = bundle::adjust(&tpts, &corrected, &state, &cfg.bundle)?;
+        let corrected = correct_bias(raw, &state, target)?;
+        report = bundle::adjust(tpts, &corrected, &state, &cfg.bundle)?;
         state = report.state.clone();
         pb.inc(1);
     }
-    pb.finish_and_clear();
-    Ok(build_file(&names, skipped, &report, cfg))
+    Ok(report)
 }
 
 /// Whether the numbered grid appears mirrored (negative handedness) in an image.
@@ -472,22 +584,15 @@ fn build_file(
     }
     // A free distortion term whose one-sigma effect at the image corner is large is not
     // determined by the views (typically k2/k3 of a narrow-field camera).
-    const TERMS: [&str; 5] = ["k1", "k2", "p1", "p2", "k3"];
-    for (c, (cam, sd)) in st.cameras.iter().zip(&cams_std).enumerate() {
-        let (w, h) = (cam.width as f64 - 1.0, cam.height as f64 - 1.0);
-        let corner_px = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)]
-            .iter()
-            .map(|&(x, y)| ((x - cam.cx) / cam.fx).hypot((y - cam.cy) / cam.fy))
-            .fold(0.0, f64::max);
-        let r = corner_px;
-        let effect = [r.powi(3), r.powi(5), 3.0 * r * r, 3.0 * r * r, r.powi(7)];
+    for (c, e) in distortion_effects(rep).iter().enumerate() {
+        let (cam, sd) = (&st.cameras[c], &cams_std[c]);
         for k in 0..5 {
-            let sigma_px = sd.dist[k] * effect[k] * cam.fx;
+            let sigma_px = e[k].0;
             if cfg.bundle.free_distortion[k] && sigma_px > cfg.max_distortion_std_px {
                 warnings.push(format!(
                     "weak geometry: cam{c} {} is poorly determined ({:.3e} ± {:.1e}, ±{:.3} px at the \
                      image corner); consider fixing it (--free-dist without {})",
-                    TERMS[k], cam.dist[k], sd.dist[k], sigma_px, TERMS[k]
+                    DISTORTION_TERMS[k], cam.dist[k], sd.dist[k], sigma_px, DISTORTION_TERMS[k]
                 ));
             }
         }
@@ -505,6 +610,11 @@ fn build_file(
         skipped,
         warnings,
         solver: rep.solver.clone(),
+        free_distortion: (0..5)
+            .filter(|&k| cfg.bundle.free_distortion[k])
+            .map(|k| DISTORTION_TERMS[k].to_string())
+            .collect(),
+        notes: Vec::new(),
     }
 }
 

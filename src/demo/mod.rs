@@ -818,6 +818,8 @@ mod tests {
             skipped: Vec::new(),
             warnings: Vec::new(),
             solver: String::new(),
+            free_distortion: Vec::new(),
+            notes: Vec::new(),
         }
     }
 

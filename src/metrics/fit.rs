@@ -176,6 +176,61 @@ pub fn fit_line(x: &[f64], y: &[f64]) -> Result<LineFit> {
     })
 }
 
+/// Plausibility guards on a table of experiments ([`crate::guards`]): particle and shock
+/// velocities in m/s, stress in Pa, rise time in s, strain rate in 1/s. A value outside the
+/// field's range is refused with the unit slip that would bring it in ("stress 2.6 Pa: did
+/// you mean 2.6e9 Pa (2.6 GPa)?"), naming the experiment.
+pub fn check_units(experiments: &[Experiment]) -> Result<()> {
+    use crate::guards;
+    for e in experiments {
+        let checks = [
+            (
+                guards::Range {
+                    name: "up_mps",
+                    ..guards::VELOCITY
+                },
+                Some(e.up_mps),
+            ),
+            (
+                guards::Range {
+                    name: "shock_velocity_mps",
+                    ..guards::SHOCK_VELOCITY
+                },
+                Some(e.shock_velocity_mps),
+            ),
+            (
+                guards::Range {
+                    name: "stress_pa",
+                    ..guards::STRESS
+                },
+                Some(e.stress_pa),
+            ),
+            (
+                guards::Range {
+                    name: "rise_time_s",
+                    ..guards::RISE_TIME
+                },
+                Some(e.rise_time_s),
+            ),
+            (
+                guards::Range {
+                    name: "strain_rate_per_s",
+                    ..guards::STRAIN_RATE
+                },
+                e.strain_rate_per_s,
+            ),
+        ];
+        for (range, v) in checks {
+            if let Some(v) = v {
+                range
+                    .check(v)
+                    .map_err(|m| Error::invalid(format!("experiment `{}`", e.name), m))?;
+            }
+        }
+    }
+    Ok(())
+}
+
 /// Fit the Hugoniot and the two power laws to a set of experiments.
 pub fn fit_experiments(experiments: &[Experiment]) -> Result<FitReport> {
     if experiments.len() < 2 {

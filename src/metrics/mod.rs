@@ -36,6 +36,7 @@ pub use rise::{
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::guards;
 
 /// How the plateau (Hugoniot state) is searched for.
 ///
@@ -97,6 +98,11 @@ pub struct MetricsConfig {
     pub contact_time_s: f64,
     /// Plateau search settings.
     pub plateau: PlateauConfig,
+    /// Plausibility guards ([`crate::guards`]): refuse a thickness, density, record
+    /// duration, velocity or shock velocity outside the field's ranges, and a shock velocity
+    /// more than a factor 1.5 off the stated Hugoniot (warn beyond 10 %). `false` is
+    /// `--no-guards`.
+    pub guards: bool,
 }
 
 impl MetricsConfig {
@@ -109,6 +115,7 @@ impl MetricsConfig {
             s: None,
             contact_time_s: 0.0,
             plateau: PlateauConfig::default(),
+            guards: true,
         }
     }
 
@@ -232,14 +239,35 @@ pub struct ShockMetrics {
     pub contact_time_s: f64,
     /// The plateau taken as the Hugoniot state.
     pub plateau: Plateau,
+    /// Plausibility warnings (a result that can be legitimate but deserves a look, e.g. a
+    /// shock velocity more than 10 % off the stated Hugoniot); empty when there are none.
+    #[serde(default)]
+    pub warnings: Vec<String>,
 }
 
 /// Compute the shock metrics of the profile `ufs(t)`.
 pub fn analyze(t: &[f64], ufs: &[f64], cfg: &MetricsConfig) -> Result<ShockMetrics> {
     cfg.validate()?;
     check_profile(t, ufs)?;
+    if cfg.guards {
+        guards::THICKNESS.require(cfg.thickness_m)?;
+        guards::DENSITY.require(cfg.rho0_kgpm3)?;
+        guards::RECORD_SPAN
+            .check(t[t.len() - 1] - t[0])
+            .map_err(|m| {
+                Error::invalid(
+                    "profile times",
+                    format!("{m}; the column t must be in seconds"),
+                )
+            })?;
+    }
     let plateau = find_plateau(t, ufs, &cfg.plateau)?;
     let h_level = plateau.mean_mps;
+    if cfg.guards {
+        guards::VELOCITY
+            .check(h_level)
+            .map_err(|m| Error::invalid("profile", format!("plateau free-surface {m}")))?;
+    }
 
     let rise_est = rise::estimate_rise(t, ufs, &plateau)?;
     let (t10, t90, rise) = (
@@ -269,6 +297,36 @@ pub fn analyze(t: &[f64], ufs: &[f64], cfg: &MetricsConfig) -> Result<ShockMetri
         (Some(c0), Some(s)) => Some(3.0 * c0 * us * rise / (8.0 * s * up)),
         _ => None,
     };
+    let mut warnings = Vec::new();
+    if cfg.guards {
+        guards::SHOCK_VELOCITY.check(us).map_err(|m| {
+            Error::invalid(
+                "shock velocity",
+                format!(
+                    "{m}; Us = thickness / (arrival − contact) = {} m / {} s: check the \
+                     thickness, the contact time and the time of frame 0",
+                    guards::fmt_g(cfg.thickness_m),
+                    guards::fmt_g(transit)
+                ),
+            )
+        })?;
+        if us <= up {
+            return Err(Error::invalid(
+                "shock velocity",
+                format!(
+                    "Us = {us:.1} m/s is not above up = {up:.1} m/s (a strain ≥ 1): check the \
+                     thickness and the times"
+                ),
+            ));
+        }
+        if let (Some(c0), Some(s)) = (cfg.c0_mps, cfg.s) {
+            match guards::hugoniot_consistency(us, up, c0, s) {
+                Err(m) => return Err(Error::invalid("shock velocity", m)),
+                Ok(Some(w)) => warnings.push(w),
+                Ok(None) => {}
+            }
+        }
+    }
     Ok(ShockMetrics {
         arrival_time_s: t10,
         arrival_time_se_s: se_t10,
@@ -291,6 +349,7 @@ pub fn analyze(t: &[f64], ufs: &[f64], cfg: &MetricsConfig) -> Result<ShockMetri
         rho0_kgpm3: cfg.rho0_kgpm3,
         contact_time_s: cfg.contact_time_s,
         plateau,
+        warnings,
     })
 }
 

@@ -26,8 +26,10 @@ use crate::{Error, Result};
 pub struct ExperimentInfo {
     /// Time between frames, s.
     pub frame_interval_s: f64,
-    /// Time of frame 0, s.
-    #[serde(default)]
+    /// Time of frame 0 after flyer–target contact, s. Required: a missing value is an
+    /// error, never a silent 0 (which would put the arrival, and Us, off by the record's
+    /// start).
+    #[serde(default = "missing_time")]
     pub first_frame_time_s: f64,
     /// Number of frames per camera, if stated.
     #[serde(default)]
@@ -68,6 +70,13 @@ impl ExperimentInfo {
                 ),
             ));
         }
+        if info.first_frame_time_s.is_nan() {
+            return Err(Error::format(
+                &path,
+                "first_frame_time_s is missing: give the time of frame 0 (the reference) after \
+                 flyer–target contact, in s (0 if frame 0 is at contact)",
+            ));
+        }
         if !info.first_frame_time_s.is_finite() {
             return Err(Error::format(&path, "first_frame_time_s is not finite"));
         }
@@ -96,12 +105,60 @@ impl ExperimentInfo {
         Ok(info)
     }
 
+    /// Plausibility guards ([`crate::guards`]) on the timing and the sample: the frame
+    /// interval (1 ns – 1 ms), the record's duration, the time of frame 0 against the
+    /// record, the thickness, density and image scale. `path` is the file named in the
+    /// message.
+    pub fn check_plausible(&self, path: &Path) -> Result<()> {
+        use crate::guards;
+        let named = |m: String| Error::format(path, m);
+        guards::FRAME_INTERVAL
+            .check(self.frame_interval_s)
+            .map_err(named)?;
+        if self.first_frame_time_s.abs() > 1e-3 {
+            return Err(named(format!(
+                "first_frame_time_s = {} s is more than 1 ms from contact: did you mean {} s \
+                 (µs)? (values are in SI units; --no-guards accepts it as it is)",
+                guards::fmt_g(self.first_frame_time_s),
+                guards::fmt_g(self.first_frame_time_s * 1e-6)
+            )));
+        }
+        if let Some(h) = self.thickness_m {
+            guards::Range {
+                name: "thickness_m",
+                ..guards::THICKNESS
+            }
+            .check(h)
+            .map_err(named)?;
+        }
+        if let Some(r) = self.rho0 {
+            guards::DENSITY.check(r).map_err(named)?;
+        }
+        if let Some(sc) = self.scale_m_per_px {
+            guards::Range {
+                name: "scale_m_per_px",
+                unit: "m/px",
+                min: 1e-7,
+                max: 1e-2,
+                range_text: "0.1 µm/px – 10 mm/px",
+                slips: &[(1e-3, "mm/px"), (1e-6, "µm/px")],
+            }
+            .check(sc)
+            .map_err(named)?;
+        }
+        Ok(())
+    }
+
     /// Frame times, s.
     pub fn times(&self, frames: usize) -> Vec<f64> {
         (0..frames)
             .map(|k| self.first_frame_time_s + k as f64 * self.frame_interval_s)
             .collect()
     }
+}
+
+fn missing_time() -> f64 {
+    f64::NAN
 }
 
 /// The two cameras' frame stacks of an experiment folder, checked against each other and

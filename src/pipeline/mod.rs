@@ -88,6 +88,9 @@ pub struct ProcessConfig {
     pub contact_time_s: f64,
     /// Progress bars on stderr.
     pub progress: bool,
+    /// Plausibility guards ([`crate::guards`]) on experiment.toml, the sample's
+    /// properties, the window and the metrics; `false` is `--no-guards`.
+    pub guards: bool,
 }
 
 impl Default for ProcessConfig {
@@ -126,6 +129,7 @@ impl Default for ProcessConfig {
             s: None,
             contact_time_s: 0.0,
             progress: false,
+            guards: true,
         }
     }
 }
@@ -248,9 +252,30 @@ pub fn process(
         c0_mps: cfg.c0_mps.or(info.c0),
         s: cfg.s.or(info.s),
         contact_time_s: cfg.contact_time_s,
+        guards: cfg.guards,
         ..MetricsConfig::new(thickness, rho0)
     };
     mcfg.validate().map_err(|e| e.in_file(&epath))?;
+    if cfg.guards {
+        // Before any correlation: a unit slip is refused in a second, not after minutes.
+        info.check_plausible(&epath)?;
+        let from = |flag: &str, given: bool| {
+            if given {
+                format!("--{flag}")
+            } else {
+                epath.display().to_string()
+            }
+        };
+        crate::guards::THICKNESS
+            .check(thickness)
+            .map_err(|m| Error::invalid(from("thickness", cfg.thickness_m.is_some()), m))?;
+        crate::guards::DENSITY
+            .check(rho0)
+            .map_err(|m| Error::invalid(from("rho0", cfg.rho0_kgpm3.is_some()), m))?;
+        crate::guards::WINDOW
+            .check(cfg.window_m)
+            .map_err(|m| Error::invalid("--window-m", m))?;
+    }
     let calib = CalibrationFile::load(calib_path)?;
     if calib.cameras.len() != 2 {
         return Err(Error::format(
@@ -351,6 +376,42 @@ pub fn process(
     // 5. Macroscale profile.
     let clock = Instant::now();
     let half = cfg.window_m / 2.0;
+    let mut window_warning = None;
+    if cfg.guards {
+        // The window against the field of view: a window far larger than the field
+        // averages everything (a 5 "m" window meant as 5 mm), which is refused; one larger
+        // than the field in either direction is a warning.
+        let (mut ex, mut ey) = (0.0f64, 0.0f64);
+        for r in &tracked.reference_m {
+            if r[0].is_finite() && r[1].is_finite() {
+                ex = ex.max(r[0].abs());
+                ey = ey.max(r[1].abs());
+            }
+        }
+        let fov = format!("{:.2} mm × {:.2} mm", 2e3 * ex, 2e3 * ey);
+        if ex > 0.0 && ey > 0.0 && half > 2.0 * ex.max(ey) {
+            let mut m = format!(
+                "the {} m window is far larger than the {fov} field of view: it would \
+                 average the whole field",
+                crate::guards::fmt_g(cfg.window_m)
+            );
+            if cfg.window_m * 1e-3 <= 2.0 * ex.max(ey) * 2.0 {
+                m.push_str(&format!(
+                    "; did you mean {} m ({} mm)?",
+                    crate::guards::fmt_g(cfg.window_m * 1e-3),
+                    crate::guards::fmt_g(cfg.window_m)
+                ));
+            }
+            m.push_str(" (--no-guards accepts it)");
+            return Err(Error::invalid("--window-m", m));
+        } else if half > ex || half > ey {
+            window_warning = Some(format!(
+                "the {:.2} mm window is larger than the {fov} field of view: the profile \
+                 averages the whole field in that direction",
+                cfg.window_m * 1e3
+            ));
+        }
+    }
     let in_window: Vec<usize> = (0..np)
         .filter(|&p| {
             let r = tracked.reference_m[p];
@@ -489,7 +550,8 @@ pub fn process(
     stage("write", write_s, &mut timing);
 
     // 7. Metrics of the profile.
-    let metrics = analyze(&times, &ufs, &mcfg).map_err(|e| e.in_file(&profile_path))?;
+    let mut metrics = analyze(&times, &ufs, &mcfg).map_err(|e| e.in_file(&profile_path))?;
+    metrics.warnings.extend(window_warning);
     let report_path = out.join("report.json");
     write_json(&report_path, &metrics)?;
 

@@ -25,7 +25,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use super::dots::{random_poses, render_views, DotsRenderConfig, PoseSampling};
-use super::motion::{Motion, SurfaceHistory};
+use super::motion::{Motion, MotionSection, SurfaceHistory};
 use super::photometry::{expose, SensorConfig};
 use super::render::{CameraRays, RigCamera, Surface};
 use super::scene::RenderScene;
@@ -260,9 +260,9 @@ impl Experiment {
                     c0_s = Some((m.eos.c0_mps, m.eos.s));
                 }
             }
+            let section = derived_arrival(&scene.motion, thickness, c0_s);
             (
-                Motion::analytic(&scene.motion, any, t_first, t_last)
-                    .map_err(|e| e.in_file(path))?,
+                Motion::analytic(&section, any, t_first, t_last).map_err(|e| e.in_file(path))?,
                 false,
             )
         };
@@ -419,6 +419,8 @@ impl Experiment {
             skipped: Vec::new(),
             warnings: Vec::new(),
             solver: "truth: rendered by shockdic synth".into(),
+            free_distortion: Vec::new(),
+            notes: Vec::new(),
         }
     }
 }
@@ -741,4 +743,22 @@ fn write_truth_fields(exp: &Experiment, truth: &Path, format: BundleFormat) -> R
         &["t", "ufs"],
         &[&exp.times, &profile],
     )
+}
+
+/// A `plane_wave` motion without `arrival_time_s` arrives when the target's Hugoniot says:
+/// the 10 % point at `h / (C0 + S·up)` with `up = plateau/2`, so that the scene's
+/// experiment.toml (thickness, C0, S) and its rendered arrival agree. Any other section is
+/// returned as it is (a stated arrival is the scene's choice, and its comment says why).
+pub fn derived_arrival(
+    m: &MotionSection,
+    thickness_m: Option<f64>,
+    c0_s: Option<(f64, f64)>,
+) -> MotionSection {
+    let mut m = m.clone();
+    if m.source == "plane_wave" && m.arrival_time_s.is_none() {
+        if let (Some(h), Some((c0, s)), Some(ufs)) = (thickness_m, c0_s, m.plateau_mps) {
+            m.arrival_time_s = Some(h / (c0 + s * 0.5 * ufs));
+        }
+    }
+    m
 }

@@ -48,7 +48,8 @@ pub struct MotionSection {
     /// plane_wave: plateau free-surface velocity H, m/s.
     #[serde(default)]
     pub plateau_mps: Option<f64>,
-    /// plane_wave: mean arrival (10 %) time, s.
+    /// plane_wave: mean arrival (10 %) time, s. When absent, derived from the scene's
+    /// `[target]`: `thickness_m / (C0 + S·plateau/2)` with the material's Hugoniot.
     #[serde(default)]
     pub arrival_time_s: Option<f64>,
     /// plane_wave: 10–90 rise time, s.
@@ -486,7 +487,14 @@ impl Motion {
             }
             "plane_wave" => {
                 let plateau = finite(need(m.plateau_mps, "plateau_mps", "plane_wave")?, "plateau_mps")?;
-                let arrival = finite(need(m.arrival_time_s, "arrival_time_s", "plane_wave")?, "arrival_time_s")?;
+                let arrival = m.arrival_time_s.ok_or_else(|| {
+                    Error::invalid(
+                        "[motion]",
+                        "source = \"plane_wave\" needs `arrival_time_s`, or a [target] with `thickness_m` \
+                         and a built-in `material` from whose Hugoniot the arrival is derived",
+                    )
+                })?;
+                let arrival = finite(arrival, "arrival_time_s")?;
                 let rise = need(m.rise_time_s, "rise_time_s", "plane_wave")?;
                 if !(rise.is_finite() && rise > 0.0) {
                     return Err(Error::invalid("[motion]", format!("`rise_time_s` must be > 0, got {rise}")));

@@ -36,6 +36,9 @@ pub fn interface_rows(
     let dtn = 0.5 * (s.prev + s.next);
     for i in 0..l.ncols() {
         let fix_x = !l.periodic && (i == 0 || i == l.nx);
+        // A periodic strip's last column is column 0's image: its collisions are the same
+        // collisions, counted once (as the kinetic energy counts the node once).
+        let counted = if !l.periodic || i < l.nx { 1.0 } else { 0.0 };
         let (ffx, ffy) = gather(l, zones, zrow0, rf, i);
         let (ftx, fty) = gather(l, zones, zrow0, rt, i);
         let nf = &mut flyer_row[i];
@@ -49,7 +52,7 @@ pub fn interface_rows(
                 let vy = (mf * nf.vy + mt * nt.vy) / m;
                 let ke0 = 0.5
                     * (mf * (nf.vx * nf.vx + nf.vy * nf.vy) + mt * (nt.vx * nt.vx + nt.vy * nt.vy));
-                lost += ke0 - 0.5 * m * (vx * vx + vy * vy);
+                lost += counted * (ke0 - 0.5 * m * (vx * vx + vy * vy));
                 nf.vx = vx;
                 nt.vx = vx;
                 nf.vy = vy;
@@ -82,7 +85,7 @@ pub fn interface_rows(
             let vy = (mf * nf.vy + mt * nt.vy) / m;
             let ke0 =
                 0.5 * (mf * (nf.vx * nf.vx + nf.vy * nf.vy) + mt * (nt.vx * nt.vx + nt.vy * nt.vy));
-            lost += ke0 - 0.5 * m * (vx * vx + vy * vy);
+            lost += counted * (ke0 - 0.5 * m * (vx * vx + vy * vy));
             let y = (mf * nf.y + mt * nt.y) / m;
             let x = (mf * nf.x + mt * nt.x) / m;
             for n in [&mut *nf, &mut *nt] {

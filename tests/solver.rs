@@ -421,8 +421,9 @@ fn stiff_cases_run_without_nan() {
         Err(Error::SimulationFailed { .. }) => {}
         Err(e) => panic!("unexpected error {e}"),
     }
-    // A one-zone-thick target layer and zero strength.
-    let s = scene(&plate_scene(
+    // A one-zone-thick target layer cannot carry a pulse: refused before any step (plates
+    // need at least two zones; synthetic/extreme/README.md).
+    let text = plate_scene(
         "Cu",
         "PMMA",
         697.8,
@@ -431,10 +432,12 @@ fn stiff_cases_run_without_nan() {
         20e-6,
         0.3e-6,
         "strength = false",
-    ));
-    let r = run(&s);
-    assert!(r.ufs_mps.iter().all(|x| x.is_finite()));
-    assert_eq!(r.summary.target_rows, 1);
+    );
+    let e = Scene::from_toml_str(&text).unwrap_err().to_string();
+    assert!(
+        e.contains("target.thickness_m") && e.contains("at least 2 zones"),
+        "{e}"
+    );
 }
 
 #[test]

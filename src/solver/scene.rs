@@ -44,6 +44,9 @@ use serde::{Deserialize, Serialize};
 use super::material::MaterialSpec;
 use crate::{Error, Result};
 
+/// Fewest zones across the flyer or the target that [`Scene::validate`] accepts.
+pub const MIN_PLATE_ZONES: f64 = 2.0;
+
 /// A whole scene file.
 #[derive(Debug, Clone, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -242,15 +245,22 @@ impl Scene {
                 return Err(Error::invalid(n, "must be finite and >= 0"));
             }
         }
-        let cells = |l: f64| (l / s.cell_m).round();
+        // A plate of fewer than two zones cannot carry a pulse (the viscosity spreads a
+        // front over 2–3 zones) and rounding it to whole zones changes its thickness by
+        // up to a third: its free-surface record would be silently wrong.
         for (l, n) in [
             (self.impact.flyer_thickness_m, "impact.flyer_thickness_m"),
             (self.target.thickness_m, "target.thickness_m"),
         ] {
-            if cells(l) < 1.0 {
+            let zones = l / s.cell_m;
+            if zones < MIN_PLATE_ZONES {
                 return Err(Error::invalid(
                     n,
-                    format!("{l} m is thinner than one cell ({} m)", s.cell_m),
+                    format!(
+                        "{l} m is {zones:.2} zones of solver.cell_m = {} m: a plate needs at least {MIN_PLATE_ZONES} zones; use solver.cell_m <= {} m",
+                        s.cell_m,
+                        l / MIN_PLATE_ZONES
+                    ),
                 ));
             }
         }

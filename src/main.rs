@@ -825,6 +825,13 @@ fn metrics_table(m: &ShockMetrics) -> String {
     row("stress", format!("{:.4}", m.stress_pa / 1e9), "GPa");
     row("strain", format!("{:.4}", m.strain), "");
     row("strain rate", format!("{:.4e}", m.strain_rate_per_s), "1/s");
+    if !m.rise_resolved {
+        row(
+            "rise resolved",
+            "no".into(),
+            "(within ~1 sample interval: rise time and width are upper bounds, strain rate a lower bound)",
+        );
+    }
     row(
         "shock width Us·Δt",
         format!("{:.1}", m.shock_width_m * 1e6),

@@ -48,7 +48,9 @@ use crate::error::{Error, Result};
 /// overshoot is passed over and the first steady part is taken. The chosen window then grows
 /// forward and backward while samples stay within `band_sigmas` spreads of the mean. A window
 /// whose linear drift exceeds `max_drift_fraction` of the level (beyond what noise explains)
-/// means the profile never reaches a plateau: an error.
+/// is retried with a window of `min_samples` (a short plateau cut by an early release:
+/// a short window fits inside it, and its narrow growth band stops at the release); when
+/// that drifts too, the profile never reaches a plateau: an error.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlateauConfig {
     /// Smallest window, in samples.
@@ -186,6 +188,15 @@ pub struct Plateau {
     pub method: String,
 }
 
+/// Fewest samples strictly between the 10 % and 90 % crossings for a resolved rise
+/// ([`ShockMetrics::rise_resolved`]): with fewer the two crossings fall in adjacent sample
+/// intervals and their difference reflects the sampling, not the rise.
+pub const MIN_RISE_SAMPLES: usize = 2;
+
+fn resolved_by_default() -> bool {
+    true
+}
+
 /// The shock metrics of one profile. Field names are the JSON keys of `shockdic metrics
 /// --json` and of `report.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -200,6 +211,13 @@ pub struct ShockMetrics {
     pub rise_time_s: f64,
     /// Standard uncertainty of the rise time, s.
     pub rise_time_se_s: f64,
+    /// Whether the rise is resolved by the samples: at least [`MIN_RISE_SAMPLES`] samples lie
+    /// between the 10 % and 90 % crossings. When false the rise happened within about one
+    /// sample interval: `rise_time_s` is an upper bound (interpolated crossings of a step
+    /// give ≈ 0.8 interval whatever the true rise), the strain rate a lower bound and the
+    /// shock width and viscosity upper bounds.
+    #[serde(default = "resolved_by_default")]
+    pub rise_resolved: bool,
     /// Hugoniot (plateau) free-surface velocity, m/s.
     pub hugoniot_ufs_mps: f64,
     /// Particle velocity `u_fs,H / 2`, m/s.
@@ -275,6 +293,7 @@ pub fn analyze(t: &[f64], ufs: &[f64], cfg: &MetricsConfig) -> Result<ShockMetri
         t90_s: t90,
         rise_time_s: rise,
         rise_time_se_s: rise_est.rise_time_se_s,
+        rise_resolved: t.iter().filter(|&&x| x > t10 && x < t90).count() >= MIN_RISE_SAMPLES,
         hugoniot_ufs_mps: h_level,
         up_mps: up,
         shock_velocity_mps: us,
@@ -420,6 +439,31 @@ pub fn find_plateau(t: &[f64], y: &[f64], cfg: &PlateauConfig) -> Result<Plateau
         ));
     }
     let noise = difference_noise(y);
+    // A plateau shorter than the window (an early release) makes every window drift: try
+    // the shortest window before calling the record plateau-free.
+    let first = match plateau_with_window(t, y, cfg, i50, peak, noise, window) {
+        Ok(p) => return Ok(p),
+        Err(e) => e,
+    };
+    if window > cfg.min_samples {
+        if let Ok(p) = plateau_with_window(t, y, cfg, i50, peak, noise, cfg.min_samples) {
+            return Ok(p);
+        }
+    }
+    Err(first)
+}
+
+/// [`find_plateau`] with one window length.
+fn plateau_with_window(
+    t: &[f64],
+    y: &[f64],
+    cfg: &PlateauConfig,
+    i50: usize,
+    peak: f64,
+    noise: f64,
+    window: usize,
+) -> Result<Plateau> {
+    let n = y.len();
     // Spread of every candidate window.
     let mut spreads: Vec<(usize, f64, f64)> = Vec::new(); // (start, mean, spread)
     for s in i50..=n - window {

@@ -414,6 +414,42 @@ fn check_nan_has_status(out: &Path) -> (Vec<u8>, [usize; 3]) {
     (st.iter().map(|&s| s as u8).collect(), shape)
 }
 
+/// Paths of the null (NaN when serialised) values of a JSON document.
+fn nulls(v: &serde_json::Value, path: &str, out: &mut Vec<String>) {
+    match v {
+        serde_json::Value::Null => out.push(path.to_string()),
+        serde_json::Value::Object(m) => {
+            for (k, x) in m {
+                nulls(x, &format!("{path}.{k}"), out);
+            }
+        }
+        serde_json::Value::Array(a) => {
+            for (i, x) in a.iter().enumerate() {
+                nulls(x, &format!("{path}[{i}]"), out);
+            }
+        }
+        _ => {}
+    }
+}
+
+/// `process`'s summaries and profile carry no NaN: report.json and process.json have no
+/// null (serde writes NaN as null), profile.csv only finite numbers.
+fn check_summaries_finite(name: &str, out: &Path) {
+    for f in ["report.json", "process.json"] {
+        let mut bad = Vec::new();
+        nulls(&json(&out.join(f)), "", &mut bad);
+        assert!(bad.is_empty(), "{name}: {f} has null values at {bad:?}");
+    }
+    let profile = std::fs::read_to_string(out.join("profile.csv")).expect("profile.csv");
+    for line in profile.lines().skip(1) {
+        assert!(
+            line.split(',')
+                .all(|x| x.parse::<f64>().is_ok_and(f64::is_finite)),
+            "{name}: profile.csv row {line}"
+        );
+    }
+}
+
 /// Error RMS (m, the worst of U, V, W) and its tolerance from the stated σ_W.
 fn displacement_check(name: &str, r: &ImgRun) -> (f64, f64) {
     displacement_check_with(name, r, IMG_SIGMA_FACTOR)
@@ -422,6 +458,7 @@ fn displacement_check(name: &str, r: &ImgRun) -> (f64, f64) {
 fn displacement_check_with(name: &str, r: &ImgRun, factor: f64) -> (f64, f64) {
     assert_eq!(r.code, 0, "{name}: {}", r.stderr);
     let (st, _) = check_nan_has_status(&r.out);
+    check_summaries_finite(name, &r.out);
     let (experiment, _) = Experiment::from_file(&case(name), false).expect("scene");
     let e = field_errors(&experiment, &r.exp, &r.out).expect("truth comparison");
     let b = open_bundle(r.out.join("fields")).expect("fields");

@@ -48,6 +48,7 @@ pub mod meso;
 pub mod metrics;
 pub mod pipeline;
 pub mod report;
+pub mod skipped;
 pub mod solver;
 pub mod synthetic;
 pub mod triangulation;

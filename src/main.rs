@@ -476,11 +476,17 @@ fn bench(a: BenchArgs, quiet: bool) -> anyhow::Result<()> {
 #[derive(clap::Args)]
 #[command(allow_negative_numbers = true)]
 struct ProcessArgs {
-    /// Experiment folder (frames/cam0, frames/cam1, experiment.toml).
+    /// Experiment folder (frames/cam0, frames/cam1, experiment.toml; frames/cam0 alone for
+    /// 2-D DIC).
     expdir: PathBuf,
-    /// Stereo calibration (calib.json from `shockdic calibrate`).
+    /// Stereo calibration (calib.json from `shockdic calibrate`); not used by a 2-D run
+    /// (a single-camera experiment: no frames/cam1, or cameras = 1 in experiment.toml).
     #[arg(long)]
-    calib: PathBuf,
+    calib: Option<PathBuf>,
+    /// Correlate only the macroscale window's points and write profile.csv, report.json and
+    /// process.json (no fields): a first look in seconds.
+    #[arg(long)]
+    macro_only: bool,
     /// Output folder (default: EXPDIR/process).
     #[arg(short, long)]
     output: Option<PathBuf>,
@@ -553,7 +559,7 @@ struct ProcessArgs {
 
 fn process(a: ProcessArgs, quiet: bool) -> anyhow::Result<()> {
     use shockdic::kinematics::VelocitySmoothing;
-    use shockdic::pipeline::{process, ProcessConfig};
+    use shockdic::pipeline::{run, ProcessConfig, ProcessOutcome};
     let roi = a
         .roi
         .as_deref()
@@ -598,6 +604,7 @@ fn process(a: ProcessArgs, quiet: bool) -> anyhow::Result<()> {
         c0_mps: a.c0,
         s: a.s,
         contact_time_s: a.contact_time,
+        macro_only: a.macro_only,
         filter: shockdic::filter::NonLocalConfig {
             radius: a.filter_radius,
             patch_radius: a.patch_radius,
@@ -607,16 +614,46 @@ fn process(a: ProcessArgs, quiet: bool) -> anyhow::Result<()> {
         progress: !quiet,
     };
     let out = a.output.clone().unwrap_or_else(|| a.expdir.join("process"));
-    let summary = process(&a.expdir, &a.calib, &out, &cfg, |s| {
+    let outcome = run(&a.expdir, a.calib.as_deref(), &out, &cfg, |s| {
         if !quiet {
             eprintln!("process: {:<14} {:>8.2} s", s.stage, s.seconds);
         }
     })
     .with_context(|| format!("process {}", a.expdir.display()))?;
+    let summary = match outcome {
+        ProcessOutcome::Stereo(s) => s,
+        ProcessOutcome::Planar(s) => {
+            if !quiet {
+                if a.calib.is_some() {
+                    eprintln!(
+                        "process: note: 2-D run, --calib not used (the scale is experiment.toml's scale_m_per_px)"
+                    );
+                }
+                for k in &s.skipped {
+                    eprintln!("process: skipped {}: {}", k.stage, k.reason);
+                }
+                eprintln!(
+                    "process: 2-D, {}x{} points × {} frames at {:.2} µm/px, {:.1} % valid; window {} points; U, V, Vx, Vy only; total {:.1} s -> {}",
+                    s.grid[0],
+                    s.grid[1],
+                    s.frames,
+                    s.scale_m_per_px * 1e6,
+                    100.0 * s.valid_fraction,
+                    s.window.points,
+                    s.timing.last().map_or(0.0, |t| t.seconds),
+                    out.display()
+                );
+            }
+            return Ok(());
+        }
+    };
     if !quiet {
+        for k in &summary.skipped {
+            eprintln!("process: skipped {}: {}", k.stage, k.reason);
+        }
         let m = &summary.metrics;
         eprintln!(
-            "process: {}x{} points × {} frames, {:.1} % valid; window {} points; plateau {:.1} m/s,              rise {:.0} ns, peak memory {:.0} MB, total {:.1} s -> {}",
+            "process: {}x{} points × {} frames, {:.1} % valid; window {} points; plateau {:.1} m/s, rise {:.0} ns, peak memory {:.0} MB, total {:.1} s -> {}",
             summary.grid[0],
             summary.grid[1],
             summary.frames,
@@ -664,6 +701,9 @@ fn synth(a: SynthArgs, quiet: bool) -> anyhow::Result<()> {
             if s.solver { ", motion from the solver" } else { "" },
             a.output.display()
         );
+        for k in &s.skipped {
+            eprintln!("synth: skipped {}: {}", k.stage, k.reason);
+        }
     }
     Ok(())
 }

@@ -14,8 +14,9 @@ use crate::{Error, Result};
 /// frame_interval_s = 100e-9      # required, > 0
 /// first_frame_time_s = 0.5e-6    # time of frame 0 (the reference) after impact, s
 /// frame_count = 128              # optional: checked against both stacks
-/// cameras = 2                    # optional: must be 2 for process
-/// scale_m_per_px = 70e-6         # optional, informative
+/// cameras = 2                    # optional: 2 (stereo) or 1 (2-D DIC of cam0 only)
+/// scale_m_per_px = 70e-6         # image scale at the specimen, m/px: required for 2-D
+///                                # (a single camera), informative for stereo
 /// thickness_m = 6.89e-3          # for the shock metrics (or --thickness)
 /// rho0 = 1483.62                 # kg/m³, for the shock metrics (or --rho0)
 /// c0 = 2900.0                    # m/s, optional (Bland, viscosity)
@@ -72,10 +73,10 @@ impl ExperimentInfo {
             return Err(Error::format(&path, "first_frame_time_s is not finite"));
         }
         if let Some(c) = info.cameras {
-            if c != 2 {
+            if c != 1 && c != 2 {
                 return Err(Error::format(
                     &path,
-                    format!("cameras = {c}: stereo processing needs 2 cameras"),
+                    format!("cameras = {c}: 1 (2-D DIC) or 2 (stereo)"),
                 ));
             }
         }
@@ -101,6 +102,17 @@ impl ExperimentInfo {
         (0..frames)
             .map(|k| self.first_frame_time_s + k as f64 * self.frame_interval_s)
             .collect()
+    }
+}
+
+/// How many cameras `process` uses: 1 when `experiment.toml` says `cameras = 1` or there is
+/// no `frames/cam1` folder (2-D DIC of cam0), else 2.
+pub fn camera_count(dir: &Path, info: &ExperimentInfo) -> usize {
+    match info.cameras {
+        Some(1) => 1,
+        Some(_) => 2,
+        None if dir.join("frames").join("cam1").exists() => 2,
+        None => 1,
     }
 }
 

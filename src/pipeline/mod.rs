@@ -9,6 +9,7 @@
 //! `OUT/fields.h5`), `OUT/profile.csv`, `OUT/report.json`, `OUT/process.json`.
 
 pub mod experiment;
+pub mod planar;
 pub mod track;
 
 use std::path::{Path, PathBuf};
@@ -25,11 +26,13 @@ use crate::kinematics::{
     SplineWorkspace, VelocityConfig,
 };
 use crate::metrics::{analyze, MetricsConfig, ShockMetrics};
+use crate::skipped::Skipped;
 use crate::triangulation::{TriangulationConfig, Triangulator};
 use crate::{Error, Result};
 
 pub use experiment::ExperimentInfo;
-pub use track::Tracked;
+pub use planar::{process_2d, PlanarSummary};
+pub use track::{TrackOptions, Tracked};
 
 /// Status codes of the `status` field (`[frame][y][x]`, u8).
 pub mod status {
@@ -86,6 +89,10 @@ pub struct ProcessConfig {
     pub s: Option<f64>,
     /// Flyer–target contact time, s.
     pub contact_time_s: f64,
+    /// Correlate only the points of the macroscale window (after the reference's stereo
+    /// match on the whole grid, which fixes the specimen frame) and write the profile and
+    /// the metrics, not the fields (`--macro-only`).
+    pub macro_only: bool,
     /// Progress bars on stderr.
     pub progress: bool,
 }
@@ -125,6 +132,7 @@ impl Default for ProcessConfig {
             c0_mps: None,
             s: None,
             contact_time_s: 0.0,
+            macro_only: false,
             progress: false,
         }
     }
@@ -175,6 +183,17 @@ pub struct WindowInfo {
 /// What [`process`] did (also written as `OUT/process.json`).
 #[derive(Debug, Clone, Serialize)]
 pub struct ProcessSummary {
+    /// `"stereo"` (this summary) or `"2d"` ([`PlanarSummary`]).
+    pub mode: String,
+    /// Whether only the macroscale window was correlated (`--macro-only`).
+    pub macro_only: bool,
+    /// Grid points tracked through every frame.
+    pub points_correlated: usize,
+    /// Subset correlations run: point-frames of both cameras, plus the whole grid's
+    /// reference stereo match of a `--macro-only` run.
+    pub subset_correlations: usize,
+    /// Stages left out, with the reason.
+    pub skipped: Vec<Skipped>,
     /// Points per row and rows of the grid.
     pub grid: [usize; 2],
     /// Frames.
@@ -216,6 +235,42 @@ pub struct SpecimenPose {
     /// Origin in cam0's frame, m.
     #[serde(rename = "T")]
     pub t: [f64; 3],
+}
+
+/// What [`run`] did: a stereo or a 2-D run.
+#[derive(Debug, Clone)]
+pub enum ProcessOutcome {
+    /// Two cameras ([`process`]).
+    Stereo(Box<ProcessSummary>),
+    /// One camera ([`process_2d`]).
+    Planar(Box<PlanarSummary>),
+}
+
+/// `shockdic process`: a single-camera experiment (no `frames/cam1`, or `cameras = 1`)
+/// runs [`process_2d`], which needs no calibration; a stereo one runs [`process`] with the
+/// calibration `calib_path`.
+pub fn run(
+    expdir: &Path,
+    calib_path: Option<&Path>,
+    out: &Path,
+    cfg: &ProcessConfig,
+    on_stage: impl FnMut(&StageTime),
+) -> Result<ProcessOutcome> {
+    let info = ExperimentInfo::load(expdir)?;
+    if experiment::camera_count(expdir, &info) == 1 {
+        return Ok(ProcessOutcome::Planar(Box::new(process_2d(
+            expdir, out, cfg, on_stage,
+        )?)));
+    }
+    let calib = calib_path.ok_or_else(|| {
+        Error::format(
+            expdir.join("frames").join("cam1"),
+            "a stereo experiment (frames/cam1 present) needs its calibration: give --calib              calib.json (from `shockdic calibrate`)",
+        )
+    })?;
+    Ok(ProcessOutcome::Stereo(Box::new(process(
+        expdir, calib, out, cfg, on_stage,
+    )?)))
 }
 
 /// Run the whole pipeline on an experiment folder.
@@ -298,14 +353,63 @@ pub fn process(
         timing.push(s);
     };
 
-    // 1–2. Tracking and triangulation.
-    let mut tracked = track::track(
-        &stacks,
-        &tri,
-        &cfg.correlation,
-        cfg.stereo_search_px,
-        cfg.progress,
-    )?;
+    // 1–2. Tracking and triangulation (of the window's points only with --macro-only).
+    let mut skipped = Vec::new();
+    let (mut tracked, reference_pass) = if cfg.macro_only {
+        let first = track::track(
+            &stacks,
+            &tri,
+            &cfg.correlation,
+            cfg.stereo_search_px,
+            false,
+            &TrackOptions {
+                frames: Some(1),
+                frame: None,
+            },
+        )?;
+        let roi = window_roi(&first, cfg.window_m)?;
+        let mut t = track::track(
+            &stacks,
+            &tri,
+            &CorrelationConfig {
+                roi: Some(roi),
+                ..cfg.correlation.clone()
+            },
+            cfg.stereo_search_px,
+            cfg.progress,
+            &TrackOptions {
+                frames: None,
+                frame: Some(first.frame),
+            },
+        )?;
+        for (a, b) in t.seconds.iter_mut().zip(first.seconds) {
+            *a += b;
+        }
+        let why = format!(
+            "--macro-only: only the {} points of the {:.2} mm window's bounding box are \
+             correlated after the reference's stereo match",
+            t.px.len(),
+            cfg.window_m * 1e3
+        );
+        skipped.push(Skipped::new("correlation outside the window", why));
+        for stage in ["filtering", "fields"] {
+            skipped.push(Skipped::new(
+                stage,
+                "--macro-only: the profile and the metrics only, no field maps",
+            ));
+        }
+        (t, first.px.len())
+    } else {
+        let t = track::track(
+            &stacks,
+            &tri,
+            &cfg.correlation,
+            cfg.stereo_search_px,
+            cfg.progress,
+            &TrackOptions::default(),
+        )?;
+        (t, 0)
+    };
     stage("read frames", tracked.seconds[0], &mut timing);
     stage("correlation", tracked.seconds[1], &mut timing);
     stage("triangulation", tracked.seconds[2], &mut timing);
@@ -439,8 +543,13 @@ pub fn process(
         BundleFormat::H5 => out.join("fields.h5"),
     };
     let (nx, ny) = (tracked.nx, tracked.ny);
-    let mut w = create_bundle(&bundle_path, cfg.format)?;
-    write_displacements(&mut *w, &tracked, &times)?;
+    let mut w = if cfg.macro_only {
+        None
+    } else {
+        let mut w = create_bundle(&bundle_path, cfg.format)?;
+        write_displacements(&mut *w, &tracked, &times)?;
+        Some(w)
+    };
     let okv = |k: usize| status_field[k] == status::OK;
     let median_reprojection_px = median(
         (0..nt * np)
@@ -459,33 +568,19 @@ pub fn process(
     tracked.reprojection_px = Vec::new();
     let mut write_s = clock.elapsed().as_secs_f64();
 
-    // 4. Non-local filter of the velocity fields, frame by frame.
-    let clock = Instant::now();
-    let filtered = filter_velocities(&vel, &status_field, nt, nx, ny, &cfg.filter, cfg.progress)?;
-    stage("filtering", clock.elapsed().as_secs_f64(), &mut timing);
+    if let Some(mut w) = w.take() {
+        // 4. Non-local filter of the velocity fields, frame by frame.
+        let clock = Instant::now();
+        let filtered =
+            filter_velocities(&vel, &status_field, nt, nx, ny, &cfg.filter, cfg.progress)?;
+        stage("filtering", clock.elapsed().as_secs_f64(), &mut timing);
 
-    let clock = Instant::now();
-    write_velocities(&mut *w, &vel, &filtered, &status_field, nt, nx, ny)?;
-    drop(filtered);
-    for (name, v) in [
-        (
-            "subset_px",
-            AttrValue::Int(cfg.correlation.subset_px as i64),
-        ),
-        ("step_px", AttrValue::Int(cfg.correlation.step_px as i64)),
-        ("filter_radius", AttrValue::Int(cfg.filter.radius as i64)),
-        ("filter_h_factor", AttrValue::Float(cfg.filter.h_factor)),
-        ("window_m", AttrValue::Float(cfg.window_m)),
-        ("experiment", AttrValue::Text(expdir.display().to_string())),
-        (
-            "calibration",
-            AttrValue::Text(calib_path.display().to_string()),
-        ),
-    ] {
-        w.set_attribute(name, v)?;
+        let clock = Instant::now();
+        write_velocities(&mut *w, &vel, &filtered, &status_field, nt, nx, ny)?;
+        drop(filtered);
+        finish_bundle(&mut *w, cfg, expdir, calib_path)?;
+        write_s += clock.elapsed().as_secs_f64();
     }
-    w.finish()?;
-    write_s += clock.elapsed().as_secs_f64();
     stage("write", write_s, &mut timing);
 
     // 7. Metrics of the profile.
@@ -508,6 +603,11 @@ pub fn process(
     let m = tracked.frame.to_cam0.rotation.matrix();
     let tr = tracked.frame.to_cam0.translation;
     let summary = ProcessSummary {
+        mode: "stereo".into(),
+        macro_only: cfg.macro_only,
+        points_correlated: np,
+        subset_correlations: 2 * (np * nt + reference_pass),
+        skipped,
         grid: [nx, ny],
         frames: nt,
         valid_fraction: ok as f64 / status_field.len().max(1) as f64,
@@ -544,6 +644,7 @@ pub fn process(
             out.join("process.json"),
         ]
         .iter()
+        .filter(|p| !(cfg.macro_only && **p == bundle_path))
         .map(|p: &PathBuf| p.display().to_string())
         .collect(),
     };
@@ -551,13 +652,79 @@ pub fn process(
     Ok(summary)
 }
 
-fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
+fn finish_bundle(
+    w: &mut dyn ResultsWriter,
+    cfg: &ProcessConfig,
+    expdir: &Path,
+    calib_path: &Path,
+) -> Result<()> {
+    for (name, v) in [
+        (
+            "subset_px",
+            AttrValue::Int(cfg.correlation.subset_px as i64),
+        ),
+        ("step_px", AttrValue::Int(cfg.correlation.step_px as i64)),
+        ("filter_radius", AttrValue::Int(cfg.filter.radius as i64)),
+        ("filter_h_factor", AttrValue::Float(cfg.filter.h_factor)),
+        ("window_m", AttrValue::Float(cfg.window_m)),
+        ("experiment", AttrValue::Text(expdir.display().to_string())),
+        (
+            "calibration",
+            AttrValue::Text(calib_path.display().to_string()),
+        ),
+    ] {
+        w.set_attribute(name, v)?;
+    }
+    w.finish()
+}
+
+/// The pixel box of the grid points whose reference lies in the macroscale window (a box of
+/// grid points, so a run on it correlates exactly those pixels of the whole grid).
+fn window_roi(first: &Tracked, window_m: f64) -> Result<crate::correlation::Roi> {
+    let half = window_m / 2.0;
+    let mut b = [
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    let mut n = 0;
+    for (p, r) in first.reference_m.iter().enumerate() {
+        if r[0].abs() <= half && r[1].abs() <= half {
+            b = [
+                b[0].min(first.px[p]),
+                b[1].max(first.px[p]),
+                b[2].min(first.py[p]),
+                b[3].max(first.py[p]),
+            ];
+            n += 1;
+        }
+    }
+    if n < 3 {
+        return Err(Error::invalid(
+            "macroscale window",
+            format!(
+                "{n} points of the {:.2} mm window at the specimen origin were matched between \
+                 the cameras in the reference; no profile (check the ROI and the window size)",
+                window_m * 1e3
+            ),
+        ));
+    }
+    Ok(crate::correlation::Roi {
+        x0: b[0].round() as usize,
+        x1: b[1].round() as usize,
+        y0: b[2].round() as usize,
+        y1: b[3].round() as usize,
+    })
+}
+
+pub(crate) fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     let text = serde_json::to_string_pretty(value)
         .map_err(|e| Error::invalid("JSON output", e.to_string()))?;
     std::fs::write(path, text + "\n").map_err(|e| Error::io(path, e))
 }
 
-fn median(v: Vec<f64>) -> f64 {
+pub(crate) fn median(v: Vec<f64>) -> f64 {
     let mut v: Vec<f64> = v.into_iter().filter(|x| x.is_finite()).collect();
     if v.is_empty() {
         return f64::NAN;
@@ -566,7 +733,12 @@ fn median(v: Vec<f64>) -> f64 {
     *v.select_nth_unstable_by(mid, f64::total_cmp).1
 }
 
-fn cube(v: &[f64], nt: usize, ny: usize, nx: usize) -> Result<ndarray::ArrayView3<'_, f64>> {
+pub(crate) fn cube(
+    v: &[f64],
+    nt: usize,
+    ny: usize,
+    nx: usize,
+) -> Result<ndarray::ArrayView3<'_, f64>> {
     ndarray::ArrayView3::from_shape((nt, ny, nx), v)
         .map_err(|e| Error::invalid("fields", e.to_string()))
 }

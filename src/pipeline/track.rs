@@ -55,6 +55,16 @@ pub struct Tracked {
     pub mean_iterations: [f64; 2],
 }
 
+/// What [`track`] may leave out.
+#[derive(Debug, Clone, Default)]
+pub struct TrackOptions {
+    /// Track only the first this many frames (`Some(1)`: the reference's stereo match only).
+    pub frames: Option<usize>,
+    /// Use this specimen frame instead of fitting one to the reference points (so that a
+    /// run on part of the grid expresses its points in the whole grid's frame).
+    pub frame: Option<SpecimenFrame>,
+}
+
 /// Track and triangulate every frame of the two stacks.
 pub fn track(
     stacks: &[FrameStack; 2],
@@ -62,8 +72,11 @@ pub fn track(
     cfg: &CorrelationConfig,
     stereo_search_px: usize,
     progress: bool,
+    opts: &TrackOptions,
 ) -> Result<Tracked> {
-    let nt = stacks[0].len();
+    let nt = opts
+        .frames
+        .map_or(stacks[0].len(), |n| n.clamp(1, stacks[0].len()));
     let mut secs = [0.0f64; 3];
     let clock = Instant::now();
     let reference = stacks[0].frame(0)?;
@@ -186,7 +199,11 @@ pub fn track(
             let centre = (grid.points[0].x + grid.points[nx * ny - 1].x) * 0.5;
             let middle = (grid.points[0].y + grid.points[nx * ny - 1].y) * 0.5;
             let ray = tri.ray0(Vector2::new(centre, middle))?;
-            let frame = SpecimenFrame::fit(&pts, ray).map_err(|e| match e {
+            let fitted = match opts.frame {
+                Some(f) => Ok(f),
+                None => SpecimenFrame::fit(&pts, ray),
+            };
+            let frame = fitted.map_err(|e| match e {
                 Error::Invalid { message, .. } => Error::Invalid {
                     what: format!("reference frames {} and {}", label(0, 0), label(1, 0)),
                     message: format!(
@@ -284,7 +301,7 @@ pub fn track(
 }
 
 /// The field `2·last − before` (the warp of every point valid in both), else `last`.
-fn extrapolate(last: &Field, before: &Field) -> Field {
+pub(crate) fn extrapolate(last: &Field, before: &Field) -> Field {
     let mut f = last.clone();
     for (p, q) in f.points.iter_mut().zip(&before.points) {
         if p.status.is_valid() && q.status.is_valid() {

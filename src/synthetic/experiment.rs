@@ -14,7 +14,15 @@
 //!                                    as [frame][y][x] on a regular grid of the specimen surface
 //! DIR/truth/profile.csv              t, ufs: the true mean normal velocity over that grid
 //! DIR/truth/scene.toml               the scene, echoed
+//! DIR/synth.json                     what the run did: counts, timing and the `skipped` stages
 //! ```
+//!
+//! Only the stages the scene asks for run; each one left out is listed with its reason in
+//! [`SynthSummary::skipped`] (and `synth.json`): no `[calibration]` section → no calibration
+//! views; an analytic `[motion]` (any `source` but `"solver"`) → no solver run, even when the
+//! file also holds the solver's `[impact]`; a solver target without `[target.inclusions]`
+//! (or with a zero volume fraction), or an analytic plane wave without `bead_contrast_mps`
+//! → no microstructure.
 //! Displacements are relative to frame 0 (what DIC measures); velocities are absolute.
 
 use std::path::{Path, PathBuf};
@@ -35,6 +43,7 @@ use crate::error::{Error, Result};
 use crate::io::bundle::{create_bundle, BundleFormat, DataView};
 use crate::io::tiff::write_frame_tiff;
 use crate::io::{write_csv, Frame};
+pub use crate::skipped::Skipped;
 
 /// Options of [`synth_file`].
 #[derive(Debug, Clone, Default)]
@@ -62,6 +71,11 @@ pub struct SynthSummary {
     pub render_time_s: f64,
     /// Whether the solver ran.
     pub solver: bool,
+    /// Whether a microstructure (the solver's inclusions, or the plane wave's bead map) was
+    /// built.
+    pub microstructure: bool,
+    /// Stages the scene does not need, with the reason each was left out.
+    pub skipped: Vec<Skipped>,
 }
 
 /// The experiment a scene describes: the rig, the surface and its motion.
@@ -87,6 +101,9 @@ pub struct Experiment {
     pub c0_s: Option<(f64, f64)>,
     /// Whether the solver ran.
     pub solved: bool,
+    /// Whether a microstructure was built (the solver's inclusions, or the bead map of an
+    /// analytic plane wave).
+    pub microstructure: bool,
 }
 
 fn footprint(cam: &RigCamera, z: f64) -> Result<[f64; 4]> {
@@ -211,7 +228,10 @@ impl Experiment {
         let mut thickness = None;
         let mut rho0 = None;
         let mut c0_s = None;
-        let (motion, solved) = if scene.impact.is_some() {
+        // The solver runs only when the motion asks for it: a file may hold the solver's
+        // sections and still render an analytic motion.
+        let microstructure;
+        let (motion, solved) = if scene.motion.source == "solver" {
             let sc = crate::solver::scene::Scene::load(path)?;
             let res = crate::solver::simulate(
                 &sc,
@@ -243,6 +263,7 @@ impl Experiment {
                     c0_s = Some((m.eos.c0_mps, m.eos.s));
                 }
             }
+            microstructure = res.summary.inclusions > 0;
             let periodic = matches!(
                 sc.solver.lateral_boundary,
                 crate::solver::scene::LateralBoundary::Periodic
@@ -260,11 +281,10 @@ impl Experiment {
                     c0_s = Some((m.eos.c0_mps, m.eos.s));
                 }
             }
-            (
-                Motion::analytic(&scene.motion, any, t_first, t_last)
-                    .map_err(|e| e.in_file(path))?,
-                false,
-            )
+            let m = Motion::analytic(&scene.motion, any, t_first, t_last)
+                .map_err(|e| e.in_file(path))?;
+            microstructure = matches!(&m, Motion::PlaneWave { beads: Some(_), .. });
+            (m, false)
         };
         // Pattern bounds: what any camera sees, at the largest out-of-plane excursion too,
         // widened by the largest in-plane motion and a margin of speckles.
@@ -316,6 +336,7 @@ impl Experiment {
                 rho0_kgpm3: rho0,
                 c0_s,
                 solved,
+                microstructure,
             },
             text,
         ))
@@ -387,6 +408,37 @@ impl Experiment {
             .wrapping_mul(1_000_003)
             .wrapping_add((c * 100_000 + k) as u64);
         expose(irr, rays.width, rays.height, &self.sensor(), seed)
+    }
+
+    /// The stages this scene does not need, each with its reason (see the module docs).
+    pub fn skipped(&self) -> Vec<Skipped> {
+        let mut out = Vec::new();
+        if self.scene.calibration.is_none() {
+            out.push(Skipped::new(
+                "calibration_views",
+                "the scene has no [calibration] section",
+            ));
+        }
+        if !self.solved {
+            out.push(Skipped::new(
+                "solver",
+                format!(
+                    "the motion is analytic ([motion] source = \"{}\", not \"solver\")",
+                    self.scene.motion.source
+                ),
+            ));
+        }
+        if !self.microstructure {
+            out.push(Skipped::new(
+                "microstructure",
+                if self.solved {
+                    "the solver's target has no inclusions ([target.inclusions] absent or at zero volume fraction)"
+                } else {
+                    "the analytic motion has no bead map (only a plane_wave with bead_contrast_mps has one)"
+                },
+            ));
+        }
+        out
     }
 
     /// The true calibration (cameras as the images show them; mirrored cameras left-handed).
@@ -645,7 +697,7 @@ pub fn synth_experiment(
     let spath = truth.join("scene.toml");
     std::fs::write(&spath, text).map_err(|e| Error::io(&spath, e))?;
     write_truth_fields(exp, &truth, opts.format)?;
-    Ok(SynthSummary {
+    let summary = SynthSummary {
         frames: nframes,
         cameras: ncam,
         calibration_views: nviews,
@@ -653,7 +705,14 @@ pub fn synth_experiment(
         fx_px: exp.rig[0].camera.fx,
         render_time_s: render_time,
         solver: exp.solved,
-    })
+        microstructure: exp.microstructure,
+        skipped: exp.skipped(),
+    };
+    let jpath = out.join("synth.json");
+    let jtext = serde_json::to_string_pretty(&summary)
+        .map_err(|e| Error::invalid("synth.json", e.to_string()))?;
+    std::fs::write(&jpath, jtext + "\n").map_err(|e| Error::io(&jpath, e))?;
+    Ok(summary)
 }
 
 fn write_truth_fields(exp: &Experiment, truth: &Path, format: BundleFormat) -> Result<()> {

@@ -953,6 +953,9 @@ fn report(a: ReportArgs, quiet: bool) -> anyhow::Result<()> {
         out!("{}", out.table);
     }
     if !quiet {
+        for k in &out.skipped_figures {
+            eprintln!("report: skipped {}: {}", k.stage, k.reason);
+        }
         eprintln!(
             "report: {} figures, stats.json and report.md in {}",
             out.figures.len(),

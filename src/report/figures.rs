@@ -13,6 +13,7 @@
 //! | `transverse_maps_N.png` | Fig. 7 | T maps at the times of interest |
 //! | `transverse_line_N.png` | Fig. 7 | T along the centre line |
 //! | `transverse_mean_N.png` | Fig. 8 | mean T(t) with the relaxation line |
+//! | `inplane_profile_0.png` | — | a 2-D run's window-mean Vx, Vy against time (its only figure) |
 //! | `us_up.png`, `rise_vs_stress.png`, `stress_vs_strain_rate.png`, `viscosity_vs_stress.png` | Figs. 2b, 3 | several experiments |
 //!
 //! `N` is the experiment's index (0 for a single folder). A 2-D simulation's free surface is a
@@ -276,24 +277,49 @@ fn map_fig(
 
 fn profile_figure(w: &mut Writer, k: usize, e: &ExperimentReport) -> Result<()> {
     let s = &e.source;
-    let m = &s.metrics;
-    let t: Vec<f64> = s.profile_t_s.iter().map(|x| x * NS).collect();
+    let c = profile_chart(
+        &s.name,
+        &s.profile_t_s,
+        &s.profile_ufs_mps,
+        &s.metrics,
+        e.truth.as_ref().map(|t| &t.profile),
+    );
+    w.chart(
+        &format!("profile_{k}.png"),
+        Some(k),
+        Section::Profile,
+        PROFILE_CAPTION.into(),
+        c,
+    )
+}
+
+const PROFILE_CAPTION: &str = "Macroscale normal free-surface velocity with the arrival (10 %) and 90 % crossings and the plateau window (study Fig. 2a).";
+
+/// The macroscale profile chart (study Fig. 2a), with the truth's profile when given.
+fn profile_chart(
+    name: &str,
+    t_s: &[f64],
+    ufs: &[f64],
+    m: &crate::metrics::ShockMetrics,
+    truth: Option<&(Vec<f64>, Vec<f64>)>,
+) -> LineChart {
+    let t: Vec<f64> = t_s.iter().map(|x| x * NS).collect();
     let mut list = vec![series(
         "u_fs (macroscale)",
         t.clone(),
-        s.profile_ufs_mps.clone(),
+        ufs.to_vec(),
         SeriesKind::Line,
     )];
-    if let Some(tr) = &e.truth {
+    if let Some(tr) = truth {
         list.push(series(
             "truth (same window)",
-            tr.profile.0.iter().map(|x| x * NS).collect(),
-            tr.profile.1.clone(),
+            tr.0.iter().map(|x| x * NS).collect(),
+            tr.1.clone(),
             SeriesKind::Dashed,
         ));
     }
     let mut c = chart(
-        format!("{}: macroscale free-surface velocity", s.name),
+        format!("{name}: macroscale free-surface velocity"),
         axis("time from contact (ns)"),
         axis("u_fs (m/s)"),
         list,
@@ -327,13 +353,68 @@ fn profile_figure(w: &mut Writer, k: usize, e: &ExperimentReport) -> Result<()> 
         ),
     ];
     c.legend = LegendPos::BottomRight;
+    c
+}
+
+/// The figure of a report reduced to the macroscale profile (a `--macro-only` folder):
+/// `DIR/profile_0.png`.
+pub fn macro_profile_figure(
+    dir: &Path,
+    name: &str,
+    t_s: &[f64],
+    ufs: &[f64],
+    m: &crate::metrics::ShockMetrics,
+) -> Result<Figure> {
+    let mut w = Writer {
+        dir,
+        figs: Vec::new(),
+    };
     w.chart(
-        &format!("profile_{k}.png"),
-        Some(k),
+        "profile_0.png",
+        Some(0),
         Section::Profile,
-        "Macroscale normal free-surface velocity with the arrival (10 %) and 90 % crossings and the plateau window (study Fig. 2a).".into(),
+        PROFILE_CAPTION.into(),
+        profile_chart(name, t_s, ufs, m, None),
+    )?;
+    w.figs
+        .pop()
+        .ok_or_else(|| crate::Error::invalid("figures", "no profile figure"))
+}
+
+/// The figure of a 2-D run's report: the macroscale window's mean in-plane velocities
+/// against time, `DIR/inplane_profile_0.png`.
+pub fn inplane_profile_figure(
+    dir: &Path,
+    name: &str,
+    t_s: &[f64],
+    vx: &[f64],
+    vy: &[f64],
+) -> Result<Figure> {
+    let t: Vec<f64> = t_s.iter().map(|x| x * NS).collect();
+    let mut c = chart(
+        format!("{name}: macroscale in-plane velocity (2-D DIC)"),
+        axis("time (ns)"),
+        axis("window mean velocity (m/s)"),
+        vec![
+            series("Vx (specimen x)", t.clone(), vx.to_vec(), SeriesKind::Line),
+            series("Vy (specimen y)", t, vy.to_vec(), SeriesKind::Dashed),
+        ],
+    );
+    c.legend = LegendPos::Auto;
+    let mut w = Writer {
+        dir,
+        figs: Vec::new(),
+    };
+    w.chart(
+        "inplane_profile_0.png",
+        Some(0),
+        Section::Profile,
+        "Mean in-plane velocities Vx, Vy over the macroscale window against time (2-D DIC of one camera: no Vz).".into(),
         c,
-    )
+    )?;
+    w.figs
+        .pop()
+        .ok_or_else(|| crate::Error::invalid("figures", "no in-plane figure"))
 }
 
 fn fit_figures(w: &mut Writer, exps: &[ExperimentReport], fit: &FitReport) -> Result<()> {

@@ -104,7 +104,7 @@ fn metrics_from(value: &serde_json::Value, path: &Path) -> Result<ShockMetrics> 
     })
 }
 
-fn source_name(dir: &Path) -> String {
+pub(crate) fn source_name(dir: &Path) -> String {
     let base = |p: &Path| p.file_name().map(|n| n.to_string_lossy().into_owned());
     match base(dir) {
         Some(n) if n == "process" || n == "out" => dir

@@ -17,6 +17,7 @@ pub mod figures;
 pub mod input;
 mod markdown;
 pub mod plot;
+pub mod reduced;
 pub mod truth;
 
 use std::path::{Path, PathBuf};
@@ -103,6 +104,8 @@ pub struct ReportOutput {
     pub experiments: Vec<ExperimentReport>,
     /// The fit across experiments (with two or more).
     pub fit: Option<FitReport>,
+    /// Figures left out because their fields are absent (`stage`: the figure's file).
+    pub skipped_figures: Vec<crate::skipped::Skipped>,
 }
 
 fn to_value<T: serde::Serialize>(v: &T, what: &str) -> Result<Value> {
@@ -336,7 +339,7 @@ fn fit_input(e: &ExperimentReport) -> Experiment {
     }
 }
 
-fn write_atomic(path: &Path, text: &str) -> Result<()> {
+pub(crate) fn write_atomic(path: &Path, text: &str) -> Result<()> {
     let tmp = path.with_extension("tmp");
     std::fs::write(&tmp, text).map_err(|e| Error::io(&tmp, e))?;
     std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
@@ -390,6 +393,18 @@ pub fn report(dirs: &[PathBuf], cfg: &ReportConfig) -> Result<ReportOutput> {
     let first = dirs
         .first()
         .ok_or_else(|| Error::invalid("report", "give at least one results folder"))?;
+    for dir in dirs {
+        if let Some(kind) = reduced::reduced_kind(dir)? {
+            if dirs.len() > 1 {
+                return Err(Error::format(
+                    dir,
+                    "a 2-D or --macro-only results folder has no fields to reduce with \
+                     others: report it on its own",
+                ));
+            }
+            return reduced::report_reduced(dir, kind, cfg);
+        }
+    }
     let out = cfg.output.clone().unwrap_or_else(|| first.join("report"));
     let bar = if cfg.progress {
         indicatif::ProgressBar::new(dirs.len() as u64 * 3)
@@ -444,10 +459,45 @@ pub fn report(dirs: &[PathBuf], cfg: &ReportConfig) -> Result<ReportOutput> {
     let figs = figures::draw_all(&out.join("figures"), &experiments, fit.as_ref())?;
     bar.finish_and_clear();
 
+    // Figure families whose fields are absent (the transverse ones without Vx).
+    let mut skipped_figures = Vec::new();
+    let mut per_experiment = Vec::new();
+    for (k, e) in experiments.iter().enumerate() {
+        let mut list = Vec::new();
+        if e.stats.transverse.is_none() {
+            for f in ["transverse_maps", "transverse_line", "transverse_mean"] {
+                list.push(crate::skipped::Skipped::new(
+                    &format!("{f}_{k}.png"),
+                    "the fields have no in-plane velocity Vx (and Vy)",
+                ));
+            }
+        }
+        per_experiment.push(list.clone());
+        skipped_figures.extend(list);
+    }
+    let with_skipped = |mut v: Value, list: &[crate::skipped::Skipped]| {
+        if !list.is_empty() {
+            if let Some(o) = v.as_object_mut() {
+                o.insert(
+                    "skipped_figures".into(),
+                    Value::Array(
+                        list.iter()
+                            .map(|s| json!({"figure": s.stage, "reason": s.reason}))
+                            .collect(),
+                    ),
+                );
+            }
+        }
+        v
+    };
     let stats = if experiments.len() == 1 {
-        experiment_json(&experiments[0])?
+        with_skipped(experiment_json(&experiments[0])?, &per_experiment[0])
     } else {
-        let list: Result<Vec<Value>> = experiments.iter().map(experiment_json).collect();
+        let list: Result<Vec<Value>> = experiments
+            .iter()
+            .zip(&per_experiment)
+            .map(|(e, l)| Ok(with_skipped(experiment_json(e)?, l)))
+            .collect();
         json!({
             "experiments": list?,
             "fit": match &fit { Some(f) => to_value(f, "fit")?, None => Value::Null },
@@ -461,7 +511,8 @@ pub fn report(dirs: &[PathBuf], cfg: &ReportConfig) -> Result<ReportOutput> {
         .map(|e| (e.source.name.as_str(), &e.source.metrics))
         .collect();
     let table = metrics_table(&rows);
-    let md = markdown::render(&experiments, &stats, &figs, &table);
+    let md = markdown::render(&experiments, &stats, &figs, &table)
+        + &reduced::skipped_section(&skipped_figures);
     write_atomic(&out.join("report.md"), &md)?;
     Ok(ReportOutput {
         dir: out,
@@ -470,5 +521,6 @@ pub fn report(dirs: &[PathBuf], cfg: &ReportConfig) -> Result<ReportOutput> {
         figures: figs.iter().map(|f| f.path.clone()).collect(),
         experiments,
         fit,
+        skipped_figures,
     })
 }

@@ -395,6 +395,14 @@ fn macro_only_matches_the_full_run_on_far_fewer_points() {
             String::from_utf8_lossy(&o.stderr).into_owned(),
         )
     };
+    // A stereo experiment needs its calibration.
+    let o = bin()
+        .args(["--quiet", "process"])
+        .arg(&exp)
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("--calib"));
     let (full, _) = run("full", &[]);
     let (mac, err) = run("macro", &["--macro-only"]);
     let pf = json(&full.join("process.json"));

@@ -493,16 +493,18 @@ pub fn process(
             }
         }
         let fov = format!("{:.2} mm × {:.2} mm", 2e3 * ex, 2e3 * ey);
-        if ex > 0.0 && ey > 0.0 && half > 2.0 * ex.max(ey) {
+        let field = 2.0 * ex.max(ey);
+        if ex > 0.0 && ey > 0.0 && cfg.window_m > 10.0 * field {
             let mut m = format!(
-                "the {} m window is far larger than the {fov} field of view: it would \
+                "the {} m window is more than ten times the {fov} field of view: it would \
                  average the whole field",
                 crate::guards::fmt_g(cfg.window_m)
             );
-            if cfg.window_m * 1e-3 <= 2.0 * ex.max(ey) * 2.0 {
+            let mm = cfg.window_m * 1e-3;
+            if (0.05 * field..=10.0 * field).contains(&mm) {
                 m.push_str(&format!(
                     "; did you mean {} m ({} mm)?",
-                    crate::guards::fmt_g(cfg.window_m * 1e-3),
+                    crate::guards::fmt_g(mm),
                     crate::guards::fmt_g(cfg.window_m)
                 ));
             }

@@ -32,7 +32,7 @@ pub enum Error {
     },
 
     /// A table lacks a column that the operation needs.
-    #[error("{path}: missing column `{column}` (found: {found})")]
+    #[error("{path}: missing column `{column}` (found: {found}){hint}")]
     MissingColumn {
         /// The file.
         path: PathBuf,
@@ -40,6 +40,8 @@ pub enum Error {
         column: String,
         /// The columns present, comma separated.
         found: String,
+        /// What to change (starts with `; `, or empty).
+        hint: String,
     },
 
     /// A frame of a stack differs in size from the first frame.

@@ -6,9 +6,9 @@ use std::process::ExitCode;
 use anyhow::Context;
 use clap::{Parser, Subcommand};
 
-use shockdic::io::{write_csv, Table};
+use shockdic::io::{refuse_overwrite, write_csv, Table};
 use shockdic::kinematics::{smooth_into, Smoothing, SplineConfig, SplineWorkspace};
-use shockdic::metrics::fit::{fit_experiments, Experiment, FitReport, LineFit};
+use shockdic::metrics::fit::{fit_available, LineFit, Observation, PartialFitReport};
 use shockdic::metrics::{analyze, MetricsConfig, ShockMetrics};
 
 /// Write to stdout; a closed stdout (`shockdic fit t.csv --json | head -1`) ends the program
@@ -53,14 +53,18 @@ struct Cli {
 enum Command {
     /// Smooth a record value(t) with a cubic smoothing spline and differentiate it.
     ///
-    /// IN has columns `t` (s) and `value`; OUT gets `t,value,rate`.
+    /// IN has columns `t` (s) and `value` (or the column --column names; a table of `t` and
+    /// one other column uses that one); OUT gets `t,value,rate`.
     #[command(allow_negative_numbers = true)]
     Spline {
-        /// Input CSV with columns t, value.
+        /// Input table with columns t and value (any delimiter; units in headers are read).
         input: PathBuf,
         /// Output CSV (t,value,rate).
         #[arg(short, long)]
         output: PathBuf,
+        /// The column to smooth (default: `value`, or the only column besides `t`).
+        #[arg(long, value_name = "NAME")]
+        column: Option<String>,
         /// Fixed smoothing parameter λ (units value²·s³); default: chosen by GCV.
         #[arg(long, conflicts_with = "sigma")]
         lambda: Option<f64>,
@@ -126,11 +130,31 @@ enum Command {
     /// Writes DIR/experiment/ (with calib.json), DIR/process/ (with report/), DIR/demo.json
     /// and DIR/demo.md; prints the table.
     Demo(DemoArgs),
+    /// Write EXPDIR/experiment.toml as a commented template and create EXPDIR/frames/cam0,
+    /// EXPDIR/frames/cam1 (an existing experiment.toml is never overwritten).
+    Init {
+        /// Experiment folder (created if missing).
+        expdir: PathBuf,
+    },
+    /// Export a `process` results folder for other tools: one CSV per frame
+    /// (x_m,y_m,z_m,U_m,V_m,W_m,Vx_mps,Vy_mps,Vz_mps,status), as Vic-3D exports them.
+    Export {
+        /// `shockdic process` output folder (fields/ or fields.h5).
+        results: PathBuf,
+        /// Folder for frame_0000.csv, frame_0001.csv, … (created).
+        #[arg(long, value_name = "DIR", required = true)]
+        csv_per_frame: Option<PathBuf>,
+    },
     /// Us–up and power-law fits across several experiments.
+    ///
+    /// Each input is a table (one experiment per row) or a `process` results folder (its
+    /// report.json; a report.json file also works). Each fit runs where its quantities are
+    /// present and is reported as skipped otherwise.
     Fit {
-        /// CSV with columns name, up_mps, shock_velocity_mps, stress_pa, rise_time_s,
-        /// strain_rate_per_s (may be empty).
-        experiments: PathBuf,
+        /// Tables with columns name, up_mps, shock_velocity_mps, stress_pa, rise_time_s,
+        /// strain_rate_per_s (each optional), or results folders with report.json.
+        #[arg(required = true)]
+        experiments: Vec<PathBuf>,
         /// Print one JSON object instead of a table.
         #[arg(long)]
         json: bool,
@@ -194,6 +218,7 @@ struct CalibrateArgs {
 
 fn calibrate(a: CalibrateArgs, quiet: bool) -> anyhow::Result<()> {
     use shockdic::calibration::{calibrate_dir, CalibrationConfig, Target};
+    refuse_overwrite(&a.output, &[&a.target])?;
     let target = Target::load(&a.target)?;
     let mut cfg = CalibrationConfig {
         cameras: a.cameras,
@@ -300,6 +325,9 @@ struct CorrelateArgs {
 
 fn correlate(a: CorrelateArgs, quiet: bool) -> anyhow::Result<()> {
     use shockdic::correlation::{correlate, CorrelationConfig, Roi};
+    let mut inputs = vec![a.reference.as_path(), a.deformed.as_path()];
+    inputs.extend(a.calib.as_deref());
+    refuse_overwrite(&a.output, &inputs)?;
     let reference = shockdic::io::read_frame(&a.reference)?;
     let deformed = shockdic::io::read_frame(&a.deformed)?;
     let roi = a
@@ -543,7 +571,8 @@ struct ProcessArgs {
     /// Flyer–target contact time, s.
     #[arg(long, default_value_t = 0.0)]
     contact_time: f64,
-    /// Fields format: npy (folder) or h5 (needs the hdf5 feature).
+    /// Fields format: npy (folder), h5 (needs the hdf5 feature) or mat (the npy folder plus
+    /// OUT/fields.mat, MATLAB v5).
     #[arg(long, default_value = "npy")]
     format: String,
     /// Worker threads (0: all cores).
@@ -607,6 +636,23 @@ fn process(a: ProcessArgs, quiet: bool) -> anyhow::Result<()> {
         progress: !quiet,
     };
     let out = a.output.clone().unwrap_or_else(|| a.expdir.join("process"));
+    let toml = a.expdir.join("experiment.toml");
+    for name in [
+        "profile.csv",
+        "report.json",
+        "process.json",
+        "fields.h5",
+        "fields.mat",
+    ] {
+        refuse_overwrite(&out.join(name), &[&a.calib, &toml])?;
+    }
+    for input in [
+        a.expdir.join("frames"),
+        a.expdir.join("frames/cam0"),
+        a.expdir.join("frames/cam1"),
+    ] {
+        refuse_overwrite(&out, &[&input])?;
+    }
     let summary = process(&a.expdir, &a.calib, &out, &cfg, |s| {
         if !quiet {
             eprintln!("process: {:<14} {:>8.2} s", s.stage, s.seconds);
@@ -639,13 +685,22 @@ struct SynthArgs {
     /// Output folder (created).
     #[arg(short, long)]
     output: PathBuf,
-    /// Format of the truth fields: npy (folder) or h5 (needs the hdf5 feature).
+    /// Format of the truth fields: npy (folder), h5 (needs the hdf5 feature) or mat (the npy
+    /// folder plus truth/fields.mat, MATLAB v5).
     #[arg(long, default_value = "npy")]
     format: String,
 }
 
 fn synth(a: SynthArgs, quiet: bool) -> anyhow::Result<()> {
     let format: shockdic::io::bundle::BundleFormat = a.format.parse()?;
+    for name in [
+        "experiment.toml",
+        "truth/scene.toml",
+        "truth/calib.json",
+        "truth/profile.csv",
+    ] {
+        refuse_overwrite(&a.output.join(name), &[&a.scene])?;
+    }
     let opts = shockdic::synthetic::experiment::SynthOptions {
         show_progress: !quiet,
         format,
@@ -679,12 +734,29 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Correlate(a) => correlate(a, quiet),
         Command::Report(a) => report(a, quiet),
         Command::Demo(a) => demo(a, quiet),
+        Command::Init { expdir } => {
+            let path = shockdic::pipeline::experiment::init(&expdir)?;
+            if !quiet {
+                eprintln!(
+                    "init: wrote {} (uncomment and fill frame_interval_s at least) and \
+                     created {}/frames/cam0, frames/cam1",
+                    path.display(),
+                    expdir.display()
+                );
+            }
+            Ok(())
+        }
+        Command::Export {
+            results,
+            csv_per_frame,
+        } => export(&results, csv_per_frame.as_deref(), quiet),
         Command::Spline {
             input,
             output,
+            column,
             lambda,
             sigma,
-        } => spline(&input, &output, lambda, sigma, quiet),
+        } => spline(&input, &output, column.as_deref(), lambda, sigma, quiet),
         Command::Metrics {
             profile,
             thickness,
@@ -694,7 +766,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             contact_time,
             json,
         } => {
-            let table = Table::read(&profile)?;
+            let table = read_table(&profile, quiet)?;
             let t = table.column_f64("t")?;
             let ufs = table.column_f64("ufs")?;
             let cfg = MetricsConfig {
@@ -712,24 +784,13 @@ fn run(cli: Cli) -> anyhow::Result<()> {
             Ok(())
         }
         Command::Fit { experiments, json } => {
-            let table = Table::read(&experiments)?;
-            let names = table.column_str("name")?;
-            let up = table.column_f64("up_mps")?;
-            let us = table.column_f64("shock_velocity_mps")?;
-            let sigma = table.column_f64("stress_pa")?;
-            let rise = table.column_f64("rise_time_s")?;
-            let rate = table.column_opt_f64("strain_rate_per_s")?;
-            let list: Vec<Experiment> = (0..table.len())
-                .map(|i| Experiment {
-                    name: names[i].to_owned(),
-                    up_mps: up[i],
-                    shock_velocity_mps: us[i],
-                    stress_pa: sigma[i],
-                    rise_time_s: rise[i],
-                    strain_rate_per_s: rate[i],
-                })
-                .collect();
-            let report = fit_experiments(&list).map_err(|e| e.in_file(&experiments))?;
+            let mut list = Vec::new();
+            for input in &experiments {
+                list.extend(observations(input, quiet)?);
+            }
+            let named = |p: &PathBuf| p.display().to_string();
+            let sources = experiments.iter().map(named).collect::<Vec<_>>().join(", ");
+            let report = fit_available(&list).with_context(|| format!("fit of {sources}"))?;
             if json {
                 outln!("{}", serde_json::to_string_pretty(&report)?);
             } else {
@@ -740,16 +801,145 @@ fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
+/// Read a table and print its unit conversions on stderr (unless quiet).
+fn read_table(path: &Path, quiet: bool) -> anyhow::Result<Table> {
+    let table = Table::read(path)?;
+    if !quiet {
+        for n in &table.notes {
+            eprintln!("note: {}: {n}", path.display());
+        }
+    }
+    Ok(table)
+}
+
+/// The experiments of one `fit` input: a table's rows, or one results folder's report.json.
+fn observations(input: &Path, quiet: bool) -> anyhow::Result<Vec<Observation>> {
+    let report = if input.is_dir() {
+        Some(input.join("report.json"))
+    } else if input.extension().is_some_and(|e| e == "json") {
+        Some(input.to_path_buf())
+    } else {
+        None
+    };
+    if let Some(path) = report {
+        let text = std::fs::read_to_string(&path).map_err(|e| {
+            if input.is_dir() && e.kind() == std::io::ErrorKind::NotFound {
+                anyhow::anyhow!(
+                    "{}: no report.json: not a `shockdic process` results folder (give the \
+                     folder `process -o` wrote, or a table)",
+                    input.display()
+                )
+            } else {
+                shockdic::Error::io(&path, e).into()
+            }
+        })?;
+        let v: serde_json::Value = serde_json::from_str(&text)
+            .map_err(|e| shockdic::Error::format(&path, format!("not valid JSON: {e}")))?;
+        let get = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
+        let up = get("up_mps").or_else(|| get("hugoniot_ufs_mps").map(|u| u / 2.0));
+        let name = if input.is_dir() {
+            input
+        } else {
+            path.parent().unwrap_or(input)
+        };
+        let o = Observation {
+            name: name.file_name().map_or_else(
+                || input.display().to_string(),
+                |n| n.to_string_lossy().into_owned(),
+            ),
+            up_mps: up,
+            shock_velocity_mps: get("shock_velocity_mps"),
+            stress_pa: get("stress_pa"),
+            rise_time_s: get("rise_time_s"),
+            strain_rate_per_s: get("strain_rate_per_s"),
+        };
+        if [o.up_mps, o.shock_velocity_mps, o.stress_pa, o.rise_time_s]
+            .iter()
+            .all(Option::is_none)
+        {
+            anyhow::bail!(
+                "{}: none of up_mps, hugoniot_ufs_mps, shock_velocity_mps, stress_pa, \
+                 rise_time_s: not the report.json of `shockdic process` or `metrics --json`",
+                path.display()
+            );
+        }
+        return Ok(vec![o]);
+    }
+    let table = read_table(input, quiet)?;
+    let col = |k: &str| -> anyhow::Result<Vec<Option<f64>>> {
+        Ok(if table.has(k) {
+            table.column_opt_f64(k)?
+        } else {
+            vec![None; table.len()]
+        })
+    };
+    let (up, us, sigma, rise, rate) = (
+        col("up_mps")?,
+        col("shock_velocity_mps")?,
+        col("stress_pa")?,
+        col("rise_time_s")?,
+        col("strain_rate_per_s")?,
+    );
+    if [&up, &us, &sigma, &rise]
+        .iter()
+        .all(|c| c.iter().all(Option::is_none))
+    {
+        anyhow::bail!(
+            "{}: no column up_mps, shock_velocity_mps, stress_pa or rise_time_s (found: {}); \
+             name the columns so, or give units in the headers (`Up (m/s)`, `Us (km/s)`, \
+             `Stress (GPa)`, `Rise time (ns)`)",
+            input.display(),
+            table.raw_headers.join(",")
+        );
+    }
+    let names: Vec<String> = if table.has("name") {
+        table
+            .column_str("name")?
+            .into_iter()
+            .map(str::to_owned)
+            .collect()
+    } else {
+        table
+            .lines
+            .iter()
+            .map(|l| format!("{} line {l}", input.display()))
+            .collect()
+    };
+    Ok((0..table.len())
+        .map(|i| Observation {
+            name: names[i].clone(),
+            up_mps: up[i],
+            shock_velocity_mps: us[i],
+            stress_pa: sigma[i],
+            rise_time_s: rise[i],
+            strain_rate_per_s: rate[i],
+        })
+        .collect())
+}
+
 fn spline(
     input: &Path,
     output: &Path,
+    column: Option<&str>,
     lambda: Option<f64>,
     sigma: Option<f64>,
     quiet: bool,
 ) -> anyhow::Result<()> {
-    let table = Table::read(input)?;
+    refuse_overwrite(output, &[input])?;
+    let table = read_table(input, quiet)?;
     let t = table.column_f64("t")?;
-    let y = table.column_f64("value")?;
+    let others: Vec<&String> = table.headers.iter().filter(|h| *h != "t").collect();
+    let name = match column {
+        Some(c) => c,
+        None if table.has("value") => "value",
+        None if others.len() == 1 && table.has("t") => others[0].as_str(),
+        None => anyhow::bail!(
+            "{}: no column `value` (found: {}); say which column to smooth with --column NAME",
+            input.display(),
+            table.raw_headers.join(",")
+        ),
+    };
+    let y = table.column_f64(name)?;
     let smoothing = match (lambda, sigma) {
         (Some(l), _) => Smoothing::Fixed(l),
         (None, Some(s)) => Smoothing::NoiseSigma(s),
@@ -776,6 +966,41 @@ fn spline(
             } else {
                 ""
             }
+        );
+    }
+    Ok(())
+}
+
+fn export(results: &Path, dir: Option<&Path>, quiet: bool) -> anyhow::Result<()> {
+    let Some(dir) = dir else {
+        anyhow::bail!("export: say what to write, e.g. --csv-per-frame DIR");
+    };
+    let bundle = shockdic::report::input::process_bundle(results)?;
+    if shockdic::io::safe::same_path(dir, results)
+        || shockdic::io::safe::same_path(dir, bundle.path())
+    {
+        anyhow::bail!(
+            "--csv-per-frame {}: that is the results folder {}; choose a folder of its own",
+            dir.display(),
+            results.display()
+        );
+    }
+    let bar = if quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(0).with_message("export")
+    };
+    let files = shockdic::io::export::csv_per_frame(&bundle, dir, |k, n| {
+        bar.set_length(n as u64);
+        bar.set_position(k as u64);
+    })?;
+    bar.finish_and_clear();
+    if !quiet {
+        eprintln!(
+            "export: {} frame tables ({}) in {}",
+            files.len(),
+            shockdic::io::export::FRAME_CSV_HEADER,
+            dir.display()
         );
     }
     Ok(())
@@ -854,7 +1079,7 @@ fn metrics_table(m: &ShockMetrics) -> String {
     s
 }
 
-fn fit_table(r: &FitReport) -> String {
+fn fit_table(r: &PartialFitReport) -> String {
     let line = |name: &str, f: &LineFit| {
         format!(
             "{name:<44} a = {:.4} ± {}   b = {:.4} ± {}   R² = {:.4}\n",
@@ -865,27 +1090,47 @@ fn fit_table(r: &FitReport) -> String {
             f.r_squared
         )
     };
-    let mut s = format!(
-        "{:<44} C0 = {:.1} ± {} m/s   S = {:.4} ± {}   R² = {:.4}\n",
-        "Us = C0 + S·up",
-        r.us_up.c0,
-        opt(r.us_up.c0_se, 1.0, 1),
-        r.us_up.s,
-        opt(r.us_up.s_se, 1.0, 4),
-        r.us_up.r_squared
-    );
-    s += &line("log10 Δt[ns] = a + b·log10 σ[GPa]", &r.rise_time_vs_stress);
-    s += &line(
-        "log10 σ[GPa] = a + b·log10 ε̇[1/s]",
-        &r.stress_vs_strain_rate,
-    );
-    s += &format!(
-        "{:<44} {:.3} ± {}   ({} experiments)\n",
-        "strain-rate exponent 1/b (ε̇ ∝ σ^(1/b))",
-        r.strain_rate_exponent,
-        opt(r.strain_rate_exponent_se, 1.0, 3),
-        r.experiments
-    );
+    let skipped = |key: &str, name: &str| {
+        let why = r
+            .skipped
+            .iter()
+            .find(|s| s.fit == key)
+            .map_or(String::new(), |s| s.reason.clone());
+        format!("{name:<44} skipped: {why}\n")
+    };
+    let mut s = match &r.us_up {
+        Some(h) => format!(
+            "{:<44} C0 = {:.1} ± {} m/s   S = {:.4} ± {}   R² = {:.4}\n",
+            "Us = C0 + S·up",
+            h.c0,
+            opt(h.c0_se, 1.0, 1),
+            h.s,
+            opt(h.s_se, 1.0, 4),
+            h.r_squared
+        ),
+        None => skipped("us_up", "Us = C0 + S·up"),
+    };
+    let rise_name = "log10 Δt[ns] = a + b·log10 σ[GPa]";
+    s += &match &r.rise_time_vs_stress {
+        Some(f) => line(rise_name, f),
+        None => skipped("rise_time_vs_stress", rise_name),
+    };
+    let rate_name = "log10 σ[GPa] = a + b·log10 ε̇[1/s]";
+    s += &match &r.stress_vs_strain_rate {
+        Some(f) => line(rate_name, f),
+        None => skipped("stress_vs_strain_rate", rate_name),
+    };
+    if let Some(e) = r.strain_rate_exponent {
+        s += &format!(
+            "{:<44} {:.3} ± {}   ({} experiments)\n",
+            "strain-rate exponent 1/b (ε̇ ∝ σ^(1/b))",
+            e,
+            opt(r.strain_rate_exponent_se, 1.0, 3),
+            r.experiments
+        );
+    } else {
+        s += &format!("{:<44} {}\n", "experiments", r.experiments);
+    }
     s
 }
 

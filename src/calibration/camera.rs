@@ -450,7 +450,7 @@ impl CalibrationFile {
     pub fn save(&self, path: &Path) -> Result<()> {
         let text = serde_json::to_string_pretty(self)
             .map_err(|e| Error::format(path, format!("cannot serialise: {e}")))?;
-        std::fs::write(path, text).map_err(|e| Error::io(path, e))
+        crate::io::write_atomic(path, text)
     }
 
     /// The pose cam0 → cam1, if the file is a stereo calibration.

@@ -310,35 +310,32 @@ impl Field {
     /// Write the field as CSV: `x,y,u,v,cc,status,sigma_u,sigma_v,du_dx,du_dy,dv_dx,dv_dy,iterations`
     /// (x, y, u, v, sigma in px; failed points have NaN u, v).
     pub fn write_csv(&self, path: &Path) -> Result<()> {
-        let file = std::fs::File::create(path).map_err(|e| Error::io(path, e))?;
-        let mut w = std::io::BufWriter::new(file);
-        let io = |e| Error::io(path, e);
-        writeln!(
-            w,
-            "x,y,u,v,cc,status,sigma_u,sigma_v,du_dx,du_dy,dv_dx,dv_dy,iterations"
-        )
-        .map_err(io)?;
-        for p in &self.points {
+        crate::io::write_atomic_with(path, |w| {
             writeln!(
                 w,
-                "{},{},{},{},{},{},{},{},{},{},{},{},{}",
-                p.x,
-                p.y,
-                p.u,
-                p.v,
-                p.cc,
-                p.status,
-                p.sigma_u_px,
-                p.sigma_v_px,
-                p.du_dx,
-                p.du_dy,
-                p.dv_dx,
-                p.dv_dy,
-                p.iterations
-            )
-            .map_err(io)?;
-        }
-        w.flush().map_err(io)
+                "x,y,u,v,cc,status,sigma_u,sigma_v,du_dx,du_dy,dv_dx,dv_dy,iterations"
+            )?;
+            for p in &self.points {
+                writeln!(
+                    w,
+                    "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                    p.x,
+                    p.y,
+                    p.u,
+                    p.v,
+                    p.cc,
+                    p.status,
+                    p.sigma_u_px,
+                    p.sigma_v_px,
+                    p.du_dx,
+                    p.du_dy,
+                    p.dv_dx,
+                    p.dv_dy,
+                    p.iterations
+                )?;
+            }
+            Ok(())
+        })
     }
 }
 

@@ -501,14 +501,14 @@ pub fn demo(cfg: &DemoConfig) -> Result<DemoReport> {
     let json_path = out.join("demo.json");
     let text =
         serde_json::to_string_pretty(&r).map_err(|e| Error::invalid("demo.json", e.to_string()))?;
-    std::fs::write(&json_path, text).map_err(|e| Error::io(&json_path, e))?;
+    crate::io::write_atomic(&json_path, text)?;
     let md_path = out.join("demo.md");
     let md = format!(
         "# shockdic demo: {}\n\n{}\n",
         cfg.scene.display(),
         r.table()
     );
-    std::fs::write(&md_path, md).map_err(|e| Error::io(&md_path, e))?;
+    crate::io::write_atomic(&md_path, md)?;
     Ok(r)
 }
 

@@ -88,13 +88,16 @@ pub enum BundleFormat {
     Npy,
     /// One `.h5` file (needs the cargo feature `hdf5`).
     H5,
+    /// The `.npy` folder plus a MATLAB v5 MAT-file of the same datasets beside it
+    /// (`fields/` and `fields.mat`); shockdic reads the folder back, MATLAB the file.
+    Mat,
 }
 
 impl BundleFormat {
     /// Whether this build can write and read the format.
     pub fn is_available(self) -> bool {
         match self {
-            BundleFormat::Npy => true,
+            BundleFormat::Npy | BundleFormat::Mat => true,
             BundleFormat::H5 => cfg!(feature = "hdf5"),
         }
     }
@@ -127,6 +130,7 @@ impl fmt::Display for BundleFormat {
         f.write_str(match self {
             BundleFormat::Npy => "npy",
             BundleFormat::H5 => "h5",
+            BundleFormat::Mat => "mat",
         })
     }
 }
@@ -137,9 +141,10 @@ impl FromStr for BundleFormat {
         match s.to_ascii_lowercase().as_str() {
             "npy" => Ok(BundleFormat::Npy),
             "h5" | "hdf5" => Ok(BundleFormat::H5),
+            "mat" => Ok(BundleFormat::Mat),
             other => Err(Error::invalid(
                 "results bundle format",
-                format!("`{other}`; expected `npy` or `h5`"),
+                format!("`{other}`; expected `npy`, `h5` or `mat`"),
             )),
         }
     }
@@ -413,6 +418,13 @@ pub fn create_bundle(
 ) -> Result<Box<dyn ResultsWriter>> {
     match format {
         BundleFormat::Npy => Ok(Box::new(NpyBundleWriter::create(path)?)),
+        BundleFormat::Mat => {
+            let path = path.as_ref();
+            Ok(Box::new(NpyAndMatWriter {
+                npy: NpyBundleWriter::create(path)?,
+                mat: crate::io::mat::MatBundleWriter::create(path.with_extension("mat"))?,
+            }))
+        }
         #[cfg(feature = "hdf5")]
         BundleFormat::H5 => Ok(Box::new(H5BundleWriter::create(path)?)),
         #[cfg(not(feature = "hdf5"))]
@@ -521,9 +533,12 @@ fn npy_write<A: ndarray_npy::WritableElement + Clone>(
     path: &Path,
     a: &ArrayViewD<'_, A>,
 ) -> Result<()> {
+    use ndarray_npy::WriteNpyExt;
     let a = a.as_standard_layout();
-    ndarray_npy::write_npy(path, &a)
-        .map_err(|e| Error::format(path, format!("cannot write .npy: {e}")))
+    crate::io::safe::write_atomic_with(path, |w| {
+        a.write_npy(w)
+            .map_err(|e| std::io::Error::other(format!("cannot write .npy: {e}")))
+    })
 }
 
 impl ResultsWriter for NpyBundleWriter {
@@ -570,10 +585,8 @@ impl ResultsWriter for NpyBundleWriter {
         };
         let text = serde_json::to_string_pretty(&manifest)
             .map_err(|e| Error::format(&self.dir, format!("cannot encode manifest: {e}")))?;
-        let tmp = self.dir.join(format!("{MANIFEST_FILE}.tmp"));
         let path = self.dir.join(MANIFEST_FILE);
-        std::fs::write(&tmp, text + "\n").map_err(|e| Error::io(&tmp, e))?;
-        std::fs::rename(&tmp, &path).map_err(|e| Error::io(&path, e))?;
+        crate::io::safe::write_atomic(&path, text + "\n")?;
         self.ledger.finished = true;
         Ok(())
     }
@@ -584,6 +597,44 @@ impl ResultsWriter for NpyBundleWriter {
 
     fn format(&self) -> BundleFormat {
         BundleFormat::Npy
+    }
+}
+
+/// [`BundleFormat::Mat`]: every call goes to the `.npy` folder and to the MAT-file beside it.
+struct NpyAndMatWriter {
+    npy: NpyBundleWriter,
+    mat: crate::io::mat::MatBundleWriter,
+}
+
+impl ResultsWriter for NpyAndMatWriter {
+    fn write_dataset(
+        &mut self,
+        name: &str,
+        data: DataView<'_>,
+        unit: &str,
+        description: &str,
+    ) -> Result<()> {
+        self.npy
+            .write_dataset(name, data.clone(), unit, description)?;
+        self.mat.write_dataset(name, data, unit, description)
+    }
+
+    fn set_attribute(&mut self, name: &str, value: AttrValue) -> Result<()> {
+        self.npy.set_attribute(name, value.clone())?;
+        self.mat.set_attribute(name, value)
+    }
+
+    fn finish(&mut self) -> Result<()> {
+        self.mat.finish()?;
+        self.npy.finish()
+    }
+
+    fn path(&self) -> &Path {
+        self.npy.path()
+    }
+
+    fn format(&self) -> BundleFormat {
+        BundleFormat::Mat
     }
 }
 
@@ -708,7 +759,7 @@ impl Bundle {
     pub fn read(&self, name: &str) -> Result<ArrayData> {
         let info = self.info(name)?;
         let data = match self.format {
-            BundleFormat::Npy => {
+            BundleFormat::Npy | BundleFormat::Mat => {
                 let p = self.path.join(&info.file);
                 match info.dtype {
                     Dtype::Float64 => ArrayData::F64(npy_read(&p)?),

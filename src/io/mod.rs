@@ -29,6 +29,17 @@
 //!
 //! CSV files with a header line; columns are found by name (see [`Table`]).
 //!
+//! # Exports ([`mat`], [`export`])
+//!
+//! A MATLAB v5 MAT-file of a bundle's datasets ([`mat::MatBundleWriter`], `--format mat`)
+//! and one CSV per frame ([`export::csv_per_frame`], `shockdic export --csv-per-frame`).
+//!
+//! # Safe writes ([`safe`])
+//!
+//! Result files are written to a temporary file in the same folder and renamed into place
+//! ([`write_atomic`]); an output that is the same file as an input is refused
+//! ([`refuse_overwrite`]).
+//!
 //! # Units
 //!
 //! Grey levels are in the sensor's own counts; everything in a results bundle carries a unit
@@ -42,7 +53,10 @@
 //! mixed bit depths, bad dataset names, an unfinished bundle, `h5` asked for without the feature.
 
 pub mod bundle;
+pub mod export;
 mod frame;
+pub mod mat;
+pub mod safe;
 pub mod table;
 pub mod tiff;
 
@@ -57,4 +71,5 @@ pub use bundle::{
     Dtype, NpyBundleWriter, ResultsWriter,
 };
 pub use frame::Frame;
+pub use safe::{refuse_overwrite, write_atomic, write_atomic_with};
 pub use table::{write_csv, Table};

@@ -232,6 +232,199 @@ pub fn fit_experiments(experiments: &[Experiment]) -> Result<FitReport> {
     })
 }
 
+/// One experiment's reduced data where any quantity may be absent (a table without that
+/// column, a report without that key). SI units.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct Observation {
+    /// Name, for messages.
+    pub name: String,
+    /// Particle velocity, m/s.
+    pub up_mps: Option<f64>,
+    /// Shock velocity, m/s.
+    pub shock_velocity_mps: Option<f64>,
+    /// Shock stress, Pa.
+    pub stress_pa: Option<f64>,
+    /// 10–90 rise time, s.
+    pub rise_time_s: Option<f64>,
+    /// Strain rate, 1/s; from eq. 5 (`u_p/(U_s Δt)`) where absent and the three are known.
+    pub strain_rate_per_s: Option<f64>,
+}
+
+impl Observation {
+    fn rate(&self) -> Option<f64> {
+        self.strain_rate_per_s
+            .or_else(|| Some(self.up_mps? / (self.shock_velocity_mps? * self.rise_time_s?)))
+    }
+}
+
+/// A fit left out because its inputs are absent.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct SkippedFit {
+    /// The fit's JSON key (`us_up`, `rise_time_vs_stress`, `stress_vs_strain_rate`).
+    pub fit: String,
+    /// Which quantities are missing, and from which experiment.
+    pub reason: String,
+}
+
+/// The fits of [`fit_available`]: the keys of [`FitReport`], null where a fit was skipped,
+/// plus the list of skipped fits.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct PartialFitReport {
+    /// `U_s = C0 + S u_p`.
+    pub us_up: Option<UsUpFit>,
+    /// `log10 Δt[ns] = a + b log10 σ[GPa]`.
+    pub rise_time_vs_stress: Option<LineFit>,
+    /// `log10 σ[GPa] = a + b log10 ε̇[1/s]`.
+    pub stress_vs_strain_rate: Option<LineFit>,
+    /// `1/b` of the stress–strain-rate law.
+    pub strain_rate_exponent: Option<f64>,
+    /// First-order standard error of the exponent.
+    pub strain_rate_exponent_se: Option<f64>,
+    /// Number of experiments.
+    pub experiments: usize,
+    /// Fits left out, with the reason.
+    pub skipped: Vec<SkippedFit>,
+}
+
+/// Each fit that its quantities allow: the Us–up line needs `up` and `Us`; the rise-time law
+/// needs stress and rise time; the strain-rate law needs stress and a strain rate (given, or
+/// from eq. 5 with up, Us and the rise time). A fit whose quantities are absent in some
+/// experiment is skipped and listed in `skipped`; a value present but not positive is an
+/// error, as in [`fit_experiments`]. At least one fit must be possible.
+pub fn fit_available(obs: &[Observation]) -> Result<PartialFitReport> {
+    if obs.len() < 2 {
+        return Err(Error::invalid(
+            "experiments",
+            format!("fits need at least two experiments, got {}", obs.len()),
+        ));
+    }
+    for o in obs {
+        for (what, v) in [
+            ("up_mps", o.up_mps),
+            ("shock_velocity_mps", o.shock_velocity_mps),
+            ("stress_pa", o.stress_pa),
+            ("rise_time_s", o.rise_time_s),
+            ("strain_rate_per_s", o.strain_rate_per_s),
+        ] {
+            if let Some(v) = v {
+                if !(v.is_finite() && v > 0.0) {
+                    return Err(Error::invalid(
+                        format!("experiment `{}`", o.name),
+                        format!("{what} must be a positive number, got {v}"),
+                    ));
+                }
+            }
+        }
+    }
+    let mut skipped = Vec::new();
+    // Gather one quantity across all experiments, or say which experiment lacks it.
+    fn all(
+        obs: &[Observation],
+        what: &str,
+        get: impl Fn(&Observation) -> Option<f64>,
+    ) -> std::result::Result<Vec<f64>, String> {
+        obs.iter()
+            .map(|o| get(o).ok_or_else(|| format!("no {what} for `{}`", o.name)))
+            .collect()
+    }
+    let mut pair = |key: &str,
+                    x: std::result::Result<Vec<f64>, String>,
+                    y: std::result::Result<Vec<f64>, String>|
+     -> Option<(Vec<f64>, Vec<f64>)> {
+        match (x, y) {
+            (Ok(x), Ok(y)) => Some((x, y)),
+            (x, y) => {
+                let reason = [x.err(), y.err()]
+                    .into_iter()
+                    .flatten()
+                    .collect::<Vec<_>>()
+                    .join("; ");
+                skipped.push(SkippedFit {
+                    fit: key.to_owned(),
+                    reason,
+                });
+                None
+            }
+        }
+    };
+    let gpa = |v: Vec<f64>| v.into_iter().map(|s| (s / 1e9).log10()).collect::<Vec<_>>();
+    let ns = |v: Vec<f64>| v.into_iter().map(|s| (s * 1e9).log10()).collect::<Vec<_>>();
+    let log = |v: Vec<f64>| v.into_iter().map(f64::log10).collect::<Vec<_>>();
+
+    let us_up = match pair(
+        "us_up",
+        all(obs, "up_mps", |o| o.up_mps),
+        all(obs, "shock_velocity_mps", |o| o.shock_velocity_mps),
+    ) {
+        Some((up, us)) => {
+            let f = fit_line(&up, &us).map_err(|e| context(e, "Us–up fit"))?;
+            Some(UsUpFit {
+                c0: f.a,
+                s: f.b,
+                c0_se: f.a_se,
+                s_se: f.b_se,
+                r_squared: f.r_squared,
+            })
+        }
+        None => None,
+    };
+    let rise = match pair(
+        "rise_time_vs_stress",
+        all(obs, "stress_pa", |o| o.stress_pa),
+        all(obs, "rise_time_s", |o| o.rise_time_s),
+    ) {
+        Some((s, r)) => {
+            Some(fit_line(&gpa(s), &ns(r)).map_err(|e| context(e, "rise time vs stress"))?)
+        }
+        None => None,
+    };
+    let rate = match pair(
+        "stress_vs_strain_rate",
+        all(
+            obs,
+            "strain_rate_per_s (nor up_mps, shock_velocity_mps and rise_time_s for eq. 5)",
+            Observation::rate,
+        ),
+        all(obs, "stress_pa", |o| o.stress_pa),
+    ) {
+        Some((r, s)) => {
+            let f = fit_line(&log(r), &gpa(s)).map_err(|e| context(e, "stress vs strain rate"))?;
+            if f.b == 0.0 {
+                return Err(Error::invalid(
+                    "stress vs strain rate",
+                    "degenerate fit: the slope is zero, so the strain-rate exponent 1/b is \
+                     undefined",
+                ));
+            }
+            Some(f)
+        }
+        None => None,
+    };
+    if us_up.is_none() && rise.is_none() && rate.is_none() {
+        return Err(Error::invalid(
+            "experiments",
+            format!(
+                "no fit is possible: {}; give up_mps and shock_velocity_mps for the Us–up fit, \
+                 stress_pa and rise_time_s for the power laws",
+                skipped
+                    .iter()
+                    .map(|s| format!("{}: {}", s.fit, s.reason))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            ),
+        ));
+    }
+    Ok(PartialFitReport {
+        us_up,
+        rise_time_vs_stress: rise,
+        stress_vs_strain_rate: rate,
+        strain_rate_exponent: rate.map(|f| 1.0 / f.b),
+        strain_rate_exponent_se: rate.and_then(|f| f.b_se.map(|se| se / (f.b * f.b))),
+        experiments: obs.len(),
+        skipped,
+    })
+}
+
 fn context(e: Error, what: &str) -> Error {
     match e {
         Error::Invalid { message, .. } => Error::invalid(what, message),

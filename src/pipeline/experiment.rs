@@ -104,6 +104,75 @@ impl ExperimentInfo {
     }
 }
 
+/// The `experiment.toml` that `shockdic init` writes: every key [`ExperimentInfo`] reads,
+/// commented out, with its unit, range and purpose. Uncomment and fill at least
+/// `frame_interval_s`; the values shown are examples (the reference study's), not defaults.
+pub const TEMPLATE: &str = r#"# experiment.toml: timing of the frames and the sample, read by `shockdic process`.
+# Every value is SI (s, m, kg/m^3, m/s). Uncomment a line to use it: a line left commented
+# keeps the default named in its comment. Unknown keys are refused.
+# The frames go to frames/cam0/ and frames/cam1/ beside this file: one grey 8- or 16-bit
+# TIFF per frame (natural name order, no gaps in the numbering) or one multi-page TIFF each;
+# frame 0 of cam0 is the undeformed reference.
+
+# REQUIRED. Time between frames, s (> 0). HPV-X2 at 10 Mfps: 100e-9. Typical 1e-9 ... 1e-3.
+# frame_interval_s = 100e-9
+
+# Time of frame 0 after flyer-target contact, s (default 0). Frame k is at
+# first_frame_time_s + k * frame_interval_s; the metrics' Us = h / (arrival - contact).
+# first_frame_time_s = 0.5e-6
+
+# Frames per camera (optional): checked against both stacks, so a missing frame is caught.
+# frame_count = 128
+
+# Number of cameras (optional): must be 2 for `process` (stereo).
+# cameras = 2
+
+# Image scale at the specimen, m/px (optional, > 0; informative). 70 um/px: 70e-6.
+# scale_m_per_px = 70e-6
+
+# Sample (target) thickness, m (> 0; or `process --thickness`). 6.89 mm: 6.89e-3.
+# Needed for the shock metrics (Us, stress, strain rate).
+# thickness_m = 6.89e-3
+
+# Initial density of the sample, kg/m^3 (> 0; or `process --rho0`). PMMA: 1186; the
+# study's PMMA-glass composite: 1483.62. Needed for the stress.
+# rho0 = 1483.62
+
+# Hugoniot of the sample, Us = c0 + s * up (optional; or --c0, --s): the bulk sound speed
+# c0 in m/s and the dimensionless slope s. Used for Bland's minimum thickness and the
+# shock viscosity.
+# c0 = 2900.0
+# s = 1.49
+"#;
+
+/// `shockdic init DIR`: create `DIR/frames/cam0`, `DIR/frames/cam1` and write
+/// [`TEMPLATE`] to `DIR/experiment.toml`. An existing `experiment.toml` is never replaced
+/// (an error naming it); the folders are created if missing. Returns the file written.
+pub fn init(dir: &Path) -> Result<PathBuf> {
+    let path = dir.join("experiment.toml");
+    if path.exists() {
+        return Err(Error::format(
+            &path,
+            "already exists; init never overwrites it: edit it, or remove it first to get the \
+             template",
+        ));
+    }
+    for cam in ["cam0", "cam1"] {
+        let d = dir.join("frames").join(cam);
+        std::fs::create_dir_all(&d).map_err(|e| Error::io(&d, e))?;
+    }
+    // create_new: a file appearing between the check and the write is not replaced either.
+    use std::io::Write;
+    let mut f = std::fs::OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(&path)
+        .map_err(|e| Error::io(&path, e))?;
+    f.write_all(TEMPLATE.as_bytes())
+        .map_err(|e| Error::io(&path, e))?;
+    Ok(path)
+}
+
 /// The two cameras' frame stacks of an experiment folder, checked against each other and
 /// against `experiment.toml`.
 pub fn open_stacks(dir: &Path, info: &ExperimentInfo) -> Result<[FrameStack; 2]> {

@@ -435,7 +435,7 @@ pub fn process(
     // the filtered fields are made (peak memory).
     let clock = Instant::now();
     let bundle_path = match cfg.format {
-        BundleFormat::Npy => out.join("fields"),
+        BundleFormat::Npy | BundleFormat::Mat => out.join("fields"),
         BundleFormat::H5 => out.join("fields.h5"),
     };
     let (nx, ny) = (tracked.nx, tracked.ny);
@@ -554,7 +554,7 @@ pub fn process(
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     let text = serde_json::to_string_pretty(value)
         .map_err(|e| Error::invalid("JSON output", e.to_string()))?;
-    std::fs::write(path, text + "\n").map_err(|e| Error::io(path, e))
+    crate::io::write_atomic(path, text + "\n")
 }
 
 fn median(v: Vec<f64>) -> f64 {

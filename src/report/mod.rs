@@ -337,9 +337,7 @@ fn fit_input(e: &ExperimentReport) -> Experiment {
 }
 
 fn write_atomic(path: &Path, text: &str) -> Result<()> {
-    let tmp = path.with_extension("tmp");
-    std::fs::write(&tmp, text).map_err(|e| Error::io(&tmp, e))?;
-    std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+    crate::io::write_atomic(path, text)
 }
 
 /// The terminal table: one row per experiment, the study's Table 4 columns and more.

@@ -71,7 +71,7 @@ pub fn snapshot(mesh: &Mesh, t: f64, dt_next: f64) -> Snapshot {
 }
 
 fn write_text(path: &Path, text: &str) -> Result<()> {
-    std::fs::write(path, text).map_err(|e| Error::io(path, e))
+    crate::io::write_atomic(path, text)
 }
 
 /// Write all results into `dir` (created if needed). `metrics` is stored under the key

@@ -610,7 +610,7 @@ pub fn synth_experiment(
     let etext = toml::to_string(&toml::Value::Table(e))
         .map_err(|e| Error::invalid("experiment.toml", e.to_string()))?;
     let epath = out.join("experiment.toml");
-    std::fs::write(&epath, etext).map_err(|e| Error::io(&epath, e))?;
+    crate::io::write_atomic(&epath, etext)?;
 
     // Truth.
     let truth = out.join("truth");
@@ -636,14 +636,13 @@ pub fn synth_experiment(
             .collect(),
     };
     let rpath = truth.join("rig.json");
-    std::fs::write(
+    crate::io::write_atomic(
         &rpath,
         serde_json::to_string_pretty(&rig)
             .map_err(|e| Error::invalid("rig.json", e.to_string()))?,
-    )
-    .map_err(|e| Error::io(&rpath, e))?;
+    )?;
     let spath = truth.join("scene.toml");
-    std::fs::write(&spath, text).map_err(|e| Error::io(&spath, e))?;
+    crate::io::write_atomic(&spath, text)?;
     write_truth_fields(exp, &truth, opts.format)?;
     Ok(SynthSummary {
         frames: nframes,

@@ -330,7 +330,9 @@ pub fn process_2d(
     // 5. Fields.
     let clock = Instant::now();
     let bundle_path = match cfg.format {
-        crate::io::bundle::BundleFormat::Npy => out.join("fields"),
+        crate::io::bundle::BundleFormat::Npy | crate::io::bundle::BundleFormat::Mat => {
+            out.join("fields")
+        }
         crate::io::bundle::BundleFormat::H5 => out.join("fields.h5"),
     };
     let median_sigma_u_m = median(

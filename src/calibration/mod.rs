@@ -366,7 +366,7 @@ fn adjust_views(
     for c in 0..nc {
         let vs: Vec<&Vec<Vector2<f64>>> = raw.iter().map(|v| &v[c]).collect();
         let (cam, poses) = bundle::initial_camera(
-            &tpts,
+            tpts,
             &vs,
             sizes[c].0,
             sizes[c].1,

@@ -49,6 +49,7 @@ pub mod metrics;
 pub mod pipeline;
 pub mod report;
 pub mod solver;
+pub mod sweep;
 pub mod synthetic;
 pub mod triangulation;
 

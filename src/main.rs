@@ -126,6 +126,12 @@ enum Command {
     /// Writes DIR/experiment/ (with calib.json), DIR/process/ (with report/), DIR/demo.json
     /// and DIR/demo.md; prints the table.
     Demo(DemoArgs),
+    /// Error against run time of each processing choice on one rendered scene: every
+    /// setting of a family run with all others at their defaults, against the truth.
+    ///
+    /// Writes DIR/sweep.csv (one row per run), DIR/sweep.md (a table and a recommendation
+    /// per family), DIR/pareto_FAMILY.png, and the runs' summaries under DIR/runs/.
+    Sweep(SweepArgs),
     /// Us–up and power-law fits across several experiments.
     Fit {
         /// CSV with columns name, up_mps, shock_velocity_mps, stress_pa, rise_time_s,
@@ -679,6 +685,7 @@ fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Correlate(a) => correlate(a, quiet),
         Command::Report(a) => report(a, quiet),
         Command::Demo(a) => demo(a, quiet),
+        Command::Sweep(a) => sweep(a, quiet),
         Command::Spline {
             input,
             output,
@@ -956,6 +963,81 @@ fn demo(a: DemoArgs, quiet: bool) -> anyhow::Result<()> {
         eprintln!(
             "demo: {:.1} s in all; demo.json, demo.md and every stage's output in {}",
             r.wall.total_s,
+            cfg.output.display()
+        );
+    }
+    Ok(())
+}
+
+#[derive(clap::Args)]
+struct SweepArgs {
+    /// Scene file with a [calibration] block and two cameras (the solver family also needs
+    /// [impact]), e.g. synthetic/demo-quick.toml.
+    scene: PathBuf,
+    /// Families, comma-separated: dic, spline, filter, solver, calibration, or all.
+    #[arg(long, default_value = "all")]
+    what: String,
+    /// Output folder (created).
+    #[arg(short, long, default_value = "target/sweep")]
+    output: PathBuf,
+    /// Replace a parameter's values, e.g. `--values subset_px=11,21` (repeatable; values as
+    /// in sweep.csv's value column, SI where dimensioned).
+    #[arg(long = "values", value_name = "PARAM=V1,V2,...")]
+    values: Vec<String>,
+    /// Run only these parameters of the chosen families, comma-separated.
+    #[arg(long, value_delimiter = ',')]
+    only: Option<Vec<String>>,
+    /// Worker threads of every stage (0: all cores).
+    #[arg(long, default_value_t = 0)]
+    threads: usize,
+}
+
+fn sweep(a: SweepArgs, quiet: bool) -> anyhow::Result<()> {
+    use shockdic::sweep::{Family, SweepConfig};
+    let families = Family::parse_list(&a.what)?;
+    let mut values = std::collections::BTreeMap::new();
+    for v in &a.values {
+        let (name, list) = v.split_once('=').ok_or_else(|| {
+            anyhow::anyhow!("--values {v:?}: expected PARAM=V1,V2,... (e.g. subset_px=11,21)")
+        })?;
+        let list: Vec<String> = list
+            .split(',')
+            .map(|x| x.trim().to_string())
+            .filter(|x| !x.is_empty())
+            .collect();
+        values.insert(name.trim().to_string(), list);
+    }
+    let cfg = SweepConfig {
+        scene: a.scene.clone(),
+        output: a.output,
+        families,
+        values,
+        only: a.only,
+        threads: a.threads,
+        progress: !quiet,
+    };
+    let s = shockdic::sweep::sweep(&cfg).with_context(|| format!("sweep {}", a.scene.display()))?;
+    for r in &s.recommendations {
+        outln!(
+            "{}: {} = {} (cheapest within 10 % of the best {}: {:.4e} in {:.3} s)",
+            r.family.name(),
+            r.parameter,
+            r.value,
+            r.error_column,
+            r.error,
+            r.wall_time_s
+        );
+    }
+    if !quiet {
+        let failed = s
+            .rows
+            .iter()
+            .filter(|r| r.status == shockdic::sweep::RunStatus::Failed)
+            .count();
+        eprintln!(
+            "sweep: {} runs ({failed} failed) in {:.1} s; sweep.csv, sweep.md and the Pareto plots in {}",
+            s.rows.len(),
+            s.total_s,
             cfg.output.display()
         );
     }

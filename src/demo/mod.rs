@@ -271,7 +271,7 @@ fn rotation(s: &[[f64; 3]; 3]) -> Matrix3<f64> {
     Matrix3::from_fn(|i, j| s[i][j])
 }
 
-fn calibration_errors(
+pub(crate) fn calibration_errors(
     measured: &CalibrationFile,
     truth: &CalibrationFile,
     truth_path: &Path,

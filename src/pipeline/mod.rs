@@ -226,8 +226,40 @@ pub fn process(
     calib_path: &Path,
     out: &Path,
     cfg: &ProcessConfig,
-    mut on_stage: impl FnMut(&StageTime),
+    on_stage: impl FnMut(&StageTime),
 ) -> Result<ProcessSummary> {
+    run(expdir, calib_path, out, cfg, None, false, on_stage).map(|(s, _)| s)
+}
+
+/// [`process`] that returns the tracking (correlation and triangulation) it used, and
+/// takes one from an earlier run instead of correlating again. A reused tracking must come
+/// from the same frames, calibration and `cfg.correlation`; only the stages after it
+/// (velocities, filter, profile, metrics) then follow `cfg`, and the timing keeps the
+/// original tracking's seconds. For studies of the later stages' settings (`sweep`).
+pub fn process_reusing(
+    expdir: &Path,
+    calib_path: &Path,
+    out: &Path,
+    cfg: &ProcessConfig,
+    reuse: Option<&Tracked>,
+    on_stage: impl FnMut(&StageTime),
+) -> Result<(ProcessSummary, Tracked)> {
+    let (summary, kept) = run(expdir, calib_path, out, cfg, reuse, true, on_stage)?;
+    let kept = kept.ok_or_else(|| Error::invalid("process", "the tracking was not kept"))?;
+    Ok((summary, kept))
+}
+
+/// [`process`], keeping a copy of the tracking when `keep` (it doubles the displacement
+/// arrays' memory, so `process` itself does not).
+fn run(
+    expdir: &Path,
+    calib_path: &Path,
+    out: &Path,
+    cfg: &ProcessConfig,
+    reuse: Option<&Tracked>,
+    keep: bool,
+    mut on_stage: impl FnMut(&StageTime),
+) -> Result<(ProcessSummary, Option<Tracked>)> {
     cfg.validate()?;
     let start = Instant::now();
     let info = ExperimentInfo::load(expdir)?;
@@ -299,13 +331,23 @@ pub fn process(
     };
 
     // 1–2. Tracking and triangulation.
-    let mut tracked = track::track(
-        &stacks,
-        &tri,
-        &cfg.correlation,
-        cfg.stereo_search_px,
-        cfg.progress,
-    )?;
+    let mut tracked = match reuse {
+        Some(t) if t.status.len() == t.px.len() * stacks[0].len() => t.clone(),
+        Some(_) => {
+            return Err(Error::invalid(
+                "reused tracking",
+                "its frame count differs from the experiment's; track again",
+            ))
+        }
+        None => track::track(
+            &stacks,
+            &tri,
+            &cfg.correlation,
+            cfg.stereo_search_px,
+            cfg.progress,
+        )?,
+    };
+    let kept = keep.then(|| tracked.clone());
     stage("read frames", tracked.seconds[0], &mut timing);
     stage("correlation", tracked.seconds[1], &mut timing);
     stage("triangulation", tracked.seconds[2], &mut timing);
@@ -548,7 +590,7 @@ pub fn process(
         .collect(),
     };
     write_json(&out.join("process.json"), &summary)?;
-    Ok(summary)
+    Ok((summary, kept))
 }
 
 fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {

@@ -160,6 +160,7 @@ fn chart(title: String, x: Axis, y: Axis, series: Vec<Series>) -> LineChart {
         notes: Vec::new(),
         legend: LegendPos::Auto,
         notes_pos: LegendPos::Auto,
+        labels: Vec::new(),
         size: (1000, 650),
     }
 }

@@ -35,6 +35,8 @@ mod text;
 mod theme;
 mod ticks;
 
-pub use line::{line_chart, Axis, LegendPos, LineChart, Marker, Series, SeriesKind, Span};
+pub use line::{
+    line_chart, Axis, LegendPos, LineChart, Marker, PointLabel, Series, SeriesKind, Span,
+};
 pub use map::{map_figure, Colormap, MapFigure, MapPanel};
 pub use theme::palette;

@@ -119,6 +119,19 @@ impl Axis {
     }
 }
 
+/// A short text beside a data point (e.g. the setting a point of a Pareto plot stands
+/// for), placed around the point where it overlaps no other label, marker, legend or notes
+/// box, with a leader line when it had to move away from its point.
+#[derive(Debug, Clone, Default)]
+pub struct PointLabel {
+    /// Position on the x axis.
+    pub x: f64,
+    /// Position on the y axis.
+    pub y: f64,
+    /// The text.
+    pub text: String,
+}
+
 /// A vertical line at `x` with a short label above the frame, e.g. `"arrival"`, `"t10"`.
 #[derive(Debug, Clone, Default)]
 pub struct Marker {
@@ -183,6 +196,8 @@ pub struct LineChart {
     pub legend: LegendPos,
     /// Notes box placement (`Auto` avoids the legend and the data).
     pub notes_pos: LegendPos,
+    /// Labels beside data points (drawn last).
+    pub labels: Vec<PointLabel>,
     /// Image size in px (width, height); at least 320×240.
     pub size: (u32, u32),
 }
@@ -199,6 +214,7 @@ impl Default for LineChart {
             notes: Vec::new(),
             legend: LegendPos::Auto,
             notes_pos: LegendPos::Auto,
+            labels: Vec::new(),
             size: (1000, 700),
         }
     }
@@ -972,6 +988,7 @@ pub fn line_chart(path: &Path, chart: &LineChart) -> Result<()> {
     {
         let cv = Canvas::new(&mut buf, size, path)?;
         draw_chart(&cv, chart, &styled, &lay)?;
+        let mut taken: Vec<Rect> = Vec::new();
         let mut out_y = lay.plot.y0;
         let out_x = lay.plot.x1 + 16.0;
         if let Some(p) = legend_at {
@@ -984,6 +1001,7 @@ pub fn line_chart(path: &Path, chart: &LineChart) -> Result<()> {
                 }
             };
             draw_legend(&cv, r, &entries)?;
+            taken.push(r);
         }
         if let Some(p) = notes_at {
             let r = match p {
@@ -991,9 +1009,88 @@ pub fn line_chart(path: &Path, chart: &LineChart) -> Result<()> {
                 Placed::Outside => Rect::new(out_x, out_y, nsize.0, nsize.1),
             };
             draw_notes(&cv, r, &chart.notes)?;
+            taken.push(r);
         }
+        draw_point_labels(&cv, chart, &styled, &lay, taken)?;
     }
     write_png(path, &buf, size)
+}
+
+/// Place and draw `chart.labels`: for each, the first of a ring of positions around its
+/// point (right, left, above, below, the diagonals; farther rings next) that stays inside
+/// the frame and clear of the markers, the boxes in `taken` and the labels already placed;
+/// where none is clear, the position with the least overlap.
+fn draw_point_labels(
+    cv: &Canvas,
+    chart: &LineChart,
+    styled: &[Styled],
+    lay: &Layout,
+    mut taken: Vec<Rect>,
+) -> Result<()> {
+    if chart.labels.is_empty() {
+        return Ok(());
+    }
+    let r_marker = 7.0;
+    let markers: Vec<Rect> = styled
+        .iter()
+        .filter(|s| s.s.kind == SeriesKind::Points)
+        .flat_map(|s| points(s, lay))
+        .map(|(x, y)| Rect::new(x - r_marker, y - r_marker, 2.0 * r_marker, 2.0 * r_marker))
+        .collect();
+    let inner = lay.plot.grow(-3.0);
+    let h = SMALL.size;
+    for l in &chart.labels {
+        let (px, py) = (lay.xs.px(l.x), lay.ys.px(l.y));
+        if !(px.is_finite() && py.is_finite()) || l.text.is_empty() {
+            continue;
+        }
+        let w = text_width(&l.text, SMALL)?;
+        let mut best: Option<(usize, Rect, f64)> = None;
+        'rings: for d in [9.0, 20.0, 34.0, 52.0, 75.0] {
+            for (dx, dy) in [
+                (1.0, 0.0),
+                (-1.0, 0.0),
+                (0.0, -1.0),
+                (0.0, 1.0),
+                (0.7, -0.7),
+                (0.7, 0.7),
+                (-0.7, -0.7),
+                (-0.7, 0.7),
+            ] {
+                let cx: f64 = px + dx * (d + w / 2.0);
+                let cy: f64 = py + dy * (d + h / 2.0);
+                let r = Rect::new(cx - w / 2.0, cy - h / 2.0, w, h);
+                if r.x0 < inner.x0 || r.x1 > inner.x1 || r.y0 < inner.y0 || r.y1 > inner.y1 {
+                    continue;
+                }
+                let g = r.grow(2.0);
+                let hits = markers.iter().filter(|m| m.intersects(&g)).count()
+                    + taken.iter().filter(|t| t.intersects(&g)).count();
+                if best.as_ref().is_none_or(|b| hits < b.0) {
+                    best = Some((hits, r, d));
+                }
+                if hits == 0 {
+                    break 'rings;
+                }
+            }
+        }
+        let Some((_, r, d)) = best else { continue };
+        if d > 10.0 {
+            // Leader from the marker's edge to the nearest point of the label's box.
+            let (qx, qy) = (px.clamp(r.x0, r.x1), py.clamp(r.y0, r.y1));
+            let len = ((qx - px).powi(2) + (qy - py).powi(2)).sqrt();
+            if len > r_marker {
+                let (sx, sy) = (
+                    px + (qx - px) * r_marker / len,
+                    py + (qy - py) * r_marker / len,
+                );
+                cv.polyline(&[(sx, sy), (qx, qy)], rgba(MARKER, 0.6), 1)?;
+            }
+        }
+        cv.text(&l.text, r.x0, r.y0, SMALL, Align::Left, VAlign::Top, TEXT)?;
+        taken.push(r);
+    }
+    Ok(())
 }
 
 fn draw_chart(cv: &Canvas, chart: &LineChart, styled: &[Styled], lay: &Layout) -> Result<()> {

@@ -1169,10 +1169,13 @@ fn run_image(
                 ce.stereo_rotation_error_deg,
             );
             e.insert("rms_reprojection_px".into(), ce.rms_reprojection_px);
-            let note = if calib.warnings.is_empty() {
-                String::new()
-            } else {
-                format!("calibration: {}", calib.warnings.join("; "))
+            // The warnings themselves are in the run's calib.json.
+            let note = match calib.warnings.len() {
+                0 => String::new(),
+                n => format!(
+                    "{n} calibration warning(s), the first: {}",
+                    calib.warnings[0]
+                ),
             };
             Ok((wall, f64::NAN, e, note))
         }

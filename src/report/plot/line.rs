@@ -1046,17 +1046,16 @@ fn draw_point_labels(
         }
         let w = text_width(&l.text, SMALL)?;
         let mut best: Option<(usize, Rect, f64)> = None;
-        'rings: for d in [9.0, 20.0, 34.0, 52.0, 75.0] {
-            for (dx, dy) in [
-                (1.0, 0.0),
-                (-1.0, 0.0),
-                (0.0, -1.0),
-                (0.0, 1.0),
-                (0.7, -0.7),
-                (0.7, 0.7),
-                (-0.7, -0.7),
-                (-0.7, 0.7),
-            ] {
+        // Right, left, above, below, the diagonals, then the directions between them.
+        let dirs: Vec<(f64, f64)> = [0, 8, 12, 4, 14, 2, 10, 6, 15, 1, 9, 7, 13, 3, 11, 5]
+            .iter()
+            .map(|&k| {
+                let a = f64::from(k) * std::f64::consts::PI / 8.0;
+                (a.cos(), -a.sin())
+            })
+            .collect();
+        'rings: for d in [9.0, 20.0, 34.0, 52.0, 75.0, 100.0, 130.0, 165.0] {
+            for &(dx, dy) in &dirs {
                 let cx: f64 = px + dx * (d + w / 2.0);
                 let cy: f64 = py + dy * (d + h / 2.0);
                 let r = Rect::new(cx - w / 2.0, cy - h / 2.0, w, h);

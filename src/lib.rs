@@ -51,6 +51,7 @@ pub mod pipeline;
 pub mod report;
 pub mod skipped;
 pub mod solver;
+pub mod sweep;
 pub mod synthetic;
 pub mod triangulation;
 

@@ -365,13 +365,8 @@ fn adjust_views(
     let mut mono = Vec::with_capacity(nc);
     for c in 0..nc {
         let vs: Vec<&Vec<Vector2<f64>>> = raw.iter().map(|v| &v[c]).collect();
-        let (cam, poses) = bundle::initial_camera(
-            tpts,
-            &vs,
-            sizes[c].0,
-            sizes[c].1,
-            cfg.bundle.focal_guess_px,
-        )?;
+        let (cam, poses) =
+            bundle::initial_camera(tpts, &vs, sizes[c].0, sizes[c].1, cfg.bundle.focal_guess_px)?;
         let obs: bundle::Observations = raw.iter().map(|v| vec![v[c].clone()]).collect();
         let st = BundleState {
             cameras: vec![cam],

@@ -1395,12 +1395,26 @@ fn sweep(a: SweepArgs, quiet: bool) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// The error and its causes on one line, each cause once: an I/O error already quoted by
+/// the message that wraps it (`PATH: No such file…`) is not repeated.
+fn error_chain(e: &anyhow::Error) -> String {
+    let mut msg = e.to_string();
+    for cause in e.chain().skip(1) {
+        let c = cause.to_string();
+        if !msg.ends_with(&c) {
+            msg.push_str(": ");
+            msg.push_str(&c);
+        }
+    }
+    msg
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
-            eprintln!("error: {e:#}");
+            eprintln!("error: {}", error_chain(&e));
             ExitCode::from(2)
         }
     }

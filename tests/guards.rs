@@ -272,3 +272,76 @@ fn bundled_analytic_scenes_agree_with_their_hugoniot() {
     }
     assert!(checked >= 3, "only {checked} analytic scenes found");
 }
+
+/// Keys that carry their unit are accepted beside the short ones (add, never rename).
+#[test]
+fn unit_suffixed_aliases_read_as_the_short_keys() {
+    let d = tempfile::tempdir().unwrap();
+    let short = d.path().join("a");
+    let long = d.path().join("b");
+    for (dir, keys) in [
+        (&short, "rho0 = 1483.62\nc0 = 2900.0\ns = 1.49\n"),
+        (
+            &long,
+            "rho0_kgpm3 = 1483.62\nc0_mps = 2900.0\nhugoniot_slope = 1.49\n",
+        ),
+    ] {
+        std::fs::create_dir_all(dir).unwrap();
+        std::fs::write(
+            dir.join("experiment.toml"),
+            format!("frame_interval_s = 100e-9\nfirst_frame_time_s = 0.0\n{keys}"),
+        )
+        .unwrap();
+    }
+    let a = shockdic::pipeline::ExperimentInfo::load(&short).unwrap();
+    let b = shockdic::pipeline::ExperimentInfo::load(&long).unwrap();
+    assert_eq!(a, b);
+    assert_eq!(
+        (b.rho0, b.c0, b.s),
+        (Some(1483.62), Some(2900.0), Some(1.49))
+    );
+
+    let grid = "rows = 5\ncols = 5\ndark_dots = true\n";
+    let t1 = d.path().join("t1.toml");
+    let t2 = d.path().join("t2.toml");
+    std::fs::write(
+        &t1,
+        format!("{grid}spacing = 0.002\ndot_diameter = 0.001\n"),
+    )
+    .unwrap();
+    std::fs::write(
+        &t2,
+        format!("{grid}spacing_m = 0.002\ndot_diameter_m = 0.001\n"),
+    )
+    .unwrap();
+    let a = shockdic::calibration::Target::load(&t1).unwrap();
+    let b = shockdic::calibration::Target::load(&t2).unwrap();
+    assert_eq!(a, b);
+    // A pitch in mm is refused, naming the file and the slip.
+    let t3 = d.path().join("t3.toml");
+    std::fs::write(&t3, format!("{grid}spacing = 2\ndot_diameter = 1\n")).unwrap();
+    let e = shockdic::calibration::Target::load(&t3)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("t3.toml") && e.contains("did you mean 2e-3 m (2 mm)?"),
+        "{e}"
+    );
+}
+
+/// An operating-system error is printed once, after the file it concerns.
+#[test]
+fn an_os_error_is_printed_once() {
+    let d = tempfile::tempdir().unwrap();
+    let missing = d.path().join("nowhere.csv");
+    let out = bin()
+        .arg("metrics")
+        .arg(&missing)
+        .args(["--thickness", "6.89e-3", "--rho0", "1483.62"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(err.contains("nowhere.csv"), "{err}");
+    assert_eq!(err.matches("os error").count(), 1, "{err}");
+}

@@ -166,6 +166,9 @@ fn tiny_experiment(dir: &Path, arrival_s: f64) -> PathBuf {
 
 fn tiny_experiment_frames(dir: &Path, arrival_s: f64, frames: usize) -> PathBuf {
     let scene = dir.join("tiny.toml");
+    // The thickness at which PMMA's Hugoniot (2600 + 1.5 up, up = 250 m/s) gives this
+    // arrival, so the metrics' plausibility guards see a consistent experiment.
+    let thickness_m = arrival_s * (2600.0 + 1.5 * 250.0);
     std::fs::write(
         &scene,
         format!(
@@ -187,7 +190,7 @@ interval_s = 100e-9
 first_frame_time_s = 0.0
 [target]
 material = "PMMA"
-thickness_m = 6.89e-3
+thickness_m = {thickness_m}
 [motion]
 source = "plane_wave"
 plateau_mps = 500.0

@@ -26,14 +26,17 @@ pub struct Target {
     pub rows: usize,
     /// Number of dot columns.
     pub cols: usize,
-    /// Dot pitch, metres.
+    /// Dot pitch, metres (key `spacing`, or `spacing_m`).
+    #[serde(alias = "spacing_m")]
     pub spacing: f64,
-    /// Dot diameter, metres.
+    /// Dot diameter, metres (key `dot_diameter`, or `dot_diameter_m`).
+    #[serde(alias = "dot_diameter_m")]
     pub dot_diameter: f64,
     /// Dark dots on a bright background (`true`) or bright dots on a dark one.
     pub dark_dots: bool,
-    /// Diameter of the marker dots, metres (required when `markers` is not empty).
-    #[serde(default)]
+    /// Diameter of the marker dots, metres (required when `markers` is not empty; key
+    /// `marker_diameter`, or `marker_diameter_m`).
+    #[serde(default, alias = "marker_diameter_m")]
     pub marker_diameter: Option<f64>,
     /// Marker dot positions, `[row, col]`.
     #[serde(default)]
@@ -47,6 +50,20 @@ impl Target {
         let t: Target = toml::from_str(&text)
             .map_err(|e| Error::format(path, format!("not a dot-grid target: {e}")))?;
         t.validate().map_err(|e| e.in_file(path))?;
+        // A printed target's pitch and dots lie between 10 µm and 100 mm: a value outside is
+        // a unit slip (a pitch of 2 "m" meant as 2 mm would scale every length by 1000).
+        for (name, v) in [("spacing", t.spacing), ("dot_diameter", t.dot_diameter)] {
+            crate::guards::Range {
+                name,
+                unit: "m",
+                min: 1e-5,
+                max: 0.1,
+                range_text: "10 µm – 100 mm",
+                slips: &[(1e-3, "mm"), (1e-6, "µm")],
+            }
+            .check(v)
+            .map_err(|m| Error::format(path, m))?;
+        }
         Ok(t)
     }
 

@@ -44,14 +44,14 @@ pub struct ExperimentInfo {
     /// Sample thickness, m.
     #[serde(default)]
     pub thickness_m: Option<f64>,
-    /// Initial density of the sample, kg/m³.
-    #[serde(default)]
+    /// Initial density of the sample, kg/m³ (key `rho0`, or `rho0_kgpm3`).
+    #[serde(default, alias = "rho0_kgpm3")]
     pub rho0: Option<f64>,
-    /// Hugoniot intercept, m/s.
-    #[serde(default)]
+    /// Hugoniot intercept, m/s (key `c0`, or `c0_mps`).
+    #[serde(default, alias = "c0_mps")]
     pub c0: Option<f64>,
-    /// Hugoniot slope.
-    #[serde(default)]
+    /// Hugoniot slope, dimensionless (key `s`, or `hugoniot_slope`).
+    #[serde(default, alias = "hugoniot_slope")]
     pub s: Option<f64>,
 }
 
@@ -187,8 +187,8 @@ pub const TEMPLATE: &str = r#"# experiment.toml: timing of the frames and the sa
 # frame_interval_s = 100e-9
 
 # REQUIRED. Time of frame 0 after flyer-target contact, s (0 if frame 0 is at contact;
-# within 1 ms). Frame k is at first_frame_time_s + k * frame_interval_s; the metrics'
-# Us = h / (arrival - contact), so a wrong value here gives a wrong Us.
+# within 1 ms). Frame k is at first_frame_time_s + k * frame_interval_s, and the shock
+# velocity is the thickness over (arrival - contact): a wrong value gives a wrong Us.
 # first_frame_time_s = 0.5e-6
 
 # Frames per camera (optional): checked against both stacks, so a missing frame is caught.

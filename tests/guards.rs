@@ -194,38 +194,41 @@ fn process(e: &Path, extra: &[&str]) -> assert_cmd::assert::Assert {
 #[test]
 fn experiment_toml_slips_are_refused_before_any_work() {
     let d = tempfile::tempdir().unwrap();
-    let e = experiment(
-        d.path(),
-        "frame_interval_s = 0.1\nfirst_frame_time_s = 0.0\nthickness_m = 6.89e-3\nrho0 = 1483.62\n",
-    );
-    process(&e, &[])
-        .code(2)
-        .stderr(predicate::str::contains("experiment.toml"))
-        .stderr(predicate::str::contains("did you mean 1e-7 s (0.1 µs)?"));
-    let e = experiment(
-        d.path(),
-        "frame_interval_s = 100e-9\nthickness_m = 6.89e-3\nrho0 = 1483.62\n",
-    );
-    process(&e, &[])
-        .code(2)
-        .stderr(predicate::str::contains("experiment.toml"))
-        .stderr(predicate::str::contains("first_frame_time_s is missing"));
-    let e = experiment(
-        d.path(),
-        "frame_interval_s = 100e-9\nfirst_frame_time_s = 0.0\nthickness_m = 6.89\nrho0 = 1483.62\n",
-    );
-    process(&e, &[])
-        .code(2)
-        .stderr(predicate::str::contains("experiment.toml"))
-        .stderr(predicate::str::contains("6.89e-3 m"));
-    let e = experiment(
-        d.path(),
-        "frame_interval_s = 100e-9\nfirst_frame_time_s = 0.0\nthickness_m = 6.89e-3\nrho0 = 1483.62\n",
-    );
-    process(&e, &["--window-m", "5"])
-        .code(2)
-        .stderr(predicate::str::contains("--window-m"))
-        .stderr(predicate::str::contains("did you mean 5e-3 m (5 mm)?"));
+    let good = "frame_interval_s = 100e-9\nfirst_frame_time_s = 0.0\nthickness_m = 6.89e-3\nrho0 = 1483.62\n";
+    // (experiment.toml, extra flags, the flag or file named, the message expected)
+    let cases: [(String, &[&str], &str, &str); 4] = [
+        (
+            good.replace("frame_interval_s = 100e-9", "frame_interval_s = 0.1"),
+            &[],
+            "experiment.toml",
+            "did you mean 1e-7 s (0.1 µs)?",
+        ),
+        (
+            good.replace("first_frame_time_s = 0.0\n", ""),
+            &[],
+            "experiment.toml",
+            "first_frame_time_s is missing",
+        ),
+        (
+            good.replace("thickness_m = 6.89e-3", "thickness_m = 6.89"),
+            &[],
+            "experiment.toml",
+            "6.89e-3 m",
+        ),
+        (
+            good.to_string(),
+            &["--window-m", "5"],
+            "--window-m",
+            "did you mean 5e-3 m (5 mm)?",
+        ),
+    ];
+    for (toml, extra, named, message) in cases {
+        let e = experiment(d.path(), &toml);
+        process(&e, extra)
+            .code(2)
+            .stderr(predicate::str::contains(named))
+            .stderr(predicate::str::contains(message));
+    }
 }
 
 /// Every bundled analytic plane-wave scene arrives when the Hugoniot its experiment.toml

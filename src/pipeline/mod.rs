@@ -693,17 +693,7 @@ fn process_inner(
     let report_path = out.join("report.json");
     write_json(&report_path, &metrics)?;
 
-    let mut counts = std::collections::BTreeMap::new();
-    for &s in &status_field {
-        *counts
-            .entry(
-                status::NAMES
-                    .get(s as usize)
-                    .unwrap_or(&"unknown")
-                    .to_string(),
-            )
-            .or_insert(0usize) += 1;
-    }
+    let counts = status_counts(&status_field);
     let ok = counts.get("ok").copied().unwrap_or(0);
     let m = tracked.frame.to_cam0.rotation.matrix();
     let tr = tracked.frame.to_cam0.translation;
@@ -827,6 +817,22 @@ pub(crate) fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
     let text = serde_json::to_string_pretty(value)
         .map_err(|e| Error::invalid("JSON output", e.to_string()))?;
     crate::io::write_atomic(path, text + "\n")
+}
+
+/// Point-frames per status name (`ok`, `cam0_failed`, …), as process.json lists them.
+pub(crate) fn status_counts(status_field: &[u8]) -> std::collections::BTreeMap<String, usize> {
+    let mut counts = std::collections::BTreeMap::new();
+    for &s in status_field {
+        *counts
+            .entry(
+                status::NAMES
+                    .get(s as usize)
+                    .unwrap_or(&"unknown")
+                    .to_string(),
+            )
+            .or_insert(0usize) += 1;
+    }
+    counts
 }
 
 pub(crate) fn median(v: Vec<f64>) -> f64 {

@@ -413,17 +413,7 @@ pub fn process_2d(
     w.finish()?;
     stage("write", clock.elapsed().as_secs_f64(), &mut timing);
 
-    let mut counts = std::collections::BTreeMap::new();
-    for &s in &st {
-        *counts
-            .entry(
-                status::NAMES
-                    .get(s as usize)
-                    .unwrap_or(&"unknown")
-                    .to_string(),
-            )
-            .or_insert(0usize) += 1;
-    }
+    let counts = super::status_counts(&st);
     let ok = counts.get("ok").copied().unwrap_or(0);
     timing.push(StageTime {
         stage: "total".into(),

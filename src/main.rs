@@ -227,10 +227,16 @@ struct CalibrateArgs {
     /// Initial focal length in pixels (0: estimate from the views).
     #[arg(long, default_value_t = 0.0)]
     focal_guess_px: f64,
+    /// Both cameras' images in DIR itself, told apart by these file-name suffixes, e.g.
+    /// `_0,_1` for Cal-0001_0.tif / Cal-0001_1.tif (detected when there is no DIR/cam0).
+    #[arg(long, value_name = "A,B")]
+    cam_suffix: Option<String>,
 }
 
 fn calibrate(a: CalibrateArgs, quiet: bool) -> anyhow::Result<()> {
-    use shockdic::calibration::{calibrate_dir, CalibrationConfig, Target};
+    use shockdic::calibration::{
+        calibrate as calibrate_views, read_views_in, CalibrationConfig, Target,
+    };
     refuse_overwrite(&a.output, &[&a.target])?;
     let target = Target::load(&a.target)?;
     let mut cfg = CalibrationConfig {
@@ -266,7 +272,13 @@ fn calibrate(a: CalibrateArgs, quiet: bool) -> anyhow::Result<()> {
     cfg.bundle.focal_guess_px = a.focal_guess_px;
     cfg.show_progress = !quiet;
     let t0 = std::time::Instant::now();
-    let out = calibrate_dir(&a.dir, &target, &cfg)
+    let suffix = a
+        .cam_suffix
+        .as_deref()
+        .map(shockdic::io::layout::parse_suffixes)
+        .transpose()?;
+    let out = read_views_in(&a.dir, cfg.cameras, suffix.as_ref())
+        .and_then(|views| calibrate_views(&views, &target, &cfg))
         .with_context(|| format!("calibrating {}", a.dir.display()))?;
     for s in &out.skipped {
         eprintln!("warning: {s}");
@@ -612,6 +624,11 @@ struct ProcessArgs {
     /// Worker threads (0: all cores).
     #[arg(long, default_value_t = 0)]
     threads: usize,
+    /// Both cameras' frames in EXPDIR/frames itself, told apart by these file-name
+    /// suffixes, e.g. `_0,_1` (overrides experiment.toml's cam_suffix; detected when there
+    /// is no frames/cam0).
+    #[arg(long, value_name = "A,B")]
+    cam_suffix: Option<String>,
 }
 
 fn process(a: ProcessArgs, quiet: bool, no_guards: bool) -> anyhow::Result<()> {
@@ -670,6 +687,11 @@ fn process(a: ProcessArgs, quiet: bool, no_guards: bool) -> anyhow::Result<()> {
         },
         progress: !quiet,
         guards: !no_guards,
+        cam_suffix: a
+            .cam_suffix
+            .as_deref()
+            .map(shockdic::io::layout::parse_suffixes)
+            .transpose()?,
     };
     let out = a.output.clone().unwrap_or_else(|| a.expdir.join("process"));
     let toml = a.expdir.join("experiment.toml");
@@ -801,6 +823,8 @@ fn synth(a: SynthArgs, quiet: bool) -> anyhow::Result<()> {
 
 fn run(cli: Cli) -> anyhow::Result<()> {
     let quiet = cli.quiet;
+    // The readers' notes (colour converted to grey, …) go to stderr unless --quiet.
+    shockdic::io::set_notes(!quiet);
     match cli.command {
         Command::Calibrate(a) => calibrate(a, quiet),
         Command::Simulate(a) => simulate(a, quiet),

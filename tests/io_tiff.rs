@@ -373,31 +373,44 @@ fn error_mixed_bit_depths() {
 }
 
 #[test]
-fn error_colour_image() {
+fn colour_image_reads_as_luminance_and_cmyk_is_refused() {
     let dir = tempfile::tempdir().unwrap();
-    let img = ImageBuffer::<Rgb<u8>, _>::from_fn(4, 4, |x, _| Rgb([x as u8, 0, 0]));
+    // Pure red of level x: Y = 0.299 x (ITU-R BT.601), by hand.
+    let img = ImageBuffer::<Rgb<u8>, _>::from_fn(4, 4, |x, _| Rgb([x as u8 * 50, 0, 0]));
     let path = dir.path().join("colour.tif");
     img.save(&path).unwrap();
-    let msg = err_text(&read_frame(&path).unwrap_err());
-    assert!(
-        msg.contains("colour.tif") && msg.contains("grayscale"),
-        "{msg}"
-    );
-    let msg = err_text(&FrameStack::open(dir.path()).unwrap_err());
-    assert!(msg.contains("colour.tif"), "{msg}");
+    let f = read_frame(&path).unwrap();
+    assert_eq!(f.bit_depth, 8);
+    for (i, v) in f.data.iter().enumerate() {
+        let want = 0.299 * 50.0 * (i % 4) as f32;
+        assert!((v - want).abs() < 1e-4, "pixel {i}: {v} vs {want}");
+    }
+    let stack = FrameStack::open(dir.path()).unwrap();
+    assert!(stack.note().unwrap().contains("luminance"));
+    let cmyk = dir.path().join("cmyk.tif");
+    {
+        let mut enc = TiffEncoder::new(File::create(&cmyk).unwrap()).unwrap();
+        enc.write_image::<colortype::CMYK8>(2, 2, &[0u8; 16])
+            .unwrap();
+    }
+    let msg = err_text(&read_frame(&cmyk).unwrap_err());
+    assert!(msg.contains("cmyk.tif") && msg.contains("CMYK"), "{msg}");
 }
 
 #[test]
-fn error_empty_folder_and_folder_without_tiff() {
+fn error_empty_folder_and_folder_without_images() {
     let dir = tempfile::tempdir().unwrap();
     let msg = err_text(&FrameStack::open(dir.path()).unwrap_err());
-    assert!(msg.contains("no .tif/.tiff"), "{msg}");
-    std::fs::write(dir.path().join("a.png"), b"x").unwrap();
+    assert!(msg.contains("no image file"), "{msg}");
+    std::fs::write(dir.path().join("notes.txt"), b"x").unwrap();
     let msg = err_text(&FrameStack::open(dir.path()).unwrap_err());
     assert!(
-        msg.contains("no .tif/.tiff") && msg.contains("1 other"),
+        msg.contains("no image file") && msg.contains("1 other"),
         "{msg}"
     );
+    std::fs::write(dir.path().join("a.png"), b"x").unwrap();
+    let msg = err_text(&FrameStack::open(dir.path()).unwrap_err());
+    assert!(msg.contains("a.png"), "{msg}");
 }
 
 #[test]

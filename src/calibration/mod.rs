@@ -613,13 +613,26 @@ fn build_file(
     }
 }
 
-/// Read `DIR/cam0/*.tif` (and `DIR/cam1/*.tif` for two cameras), paired by sorted (natural
+/// Read `DIR/cam0/*` (and `DIR/cam1/*` for two cameras), paired by sorted (natural
 /// order) file name, through [`crate::io::FrameStack`], which checks that every image of a
-/// camera is readable, grayscale and of the same size, naming the offending file.
+/// camera is readable and of the same size, naming the offending file.
 pub fn read_views(dir: &Path, cameras: usize) -> Result<Vec<ViewImages>> {
-    let stacks: Vec<FrameStack> = (0..cameras)
-        .map(|c| FrameStack::open_folder(dir.join(format!("cam{c}"))))
-        .collect::<Result<_>>()?;
+    read_views_in(dir, cameras, None)
+}
+
+/// [`read_views`] in either folder layout of [`crate::io::layout`]: `cam0/`, `cam1/`, or one
+/// folder whose files carry the camera suffixes `suffix` (detected when `None` and there is
+/// no `cam0/`).
+pub fn read_views_in(
+    dir: &Path,
+    cameras: usize,
+    suffix: Option<&[String; 2]>,
+) -> Result<Vec<ViewImages>> {
+    let stacks: Vec<FrameStack> = if cameras == 2 {
+        crate::io::camera_stacks(dir, suffix)?.into()
+    } else {
+        vec![crate::io::camera_stack(dir, 0, suffix)?]
+    };
     for (c, st) in stacks.iter().enumerate().skip(1) {
         if st.len() != stacks[0].len() {
             return Err(Error::format(

@@ -55,15 +55,17 @@
 pub mod bundle;
 pub mod export;
 mod frame;
+pub mod image;
+pub mod layout;
 pub mod mat;
 pub mod safe;
+pub mod stack;
 pub mod table;
 pub mod tiff;
 
-pub use self::tiff::{
-    read_frame, write_frame_tiff, write_multipage_tiff, FrameIter, FrameSource, FrameStack,
-    TiffStackWriter,
-};
+pub use self::layout::{camera_stack, camera_stacks};
+pub use self::stack::{read_frame, set_notes, FrameIter, FrameSource, FrameStack};
+pub use self::tiff::{write_frame_tiff, write_multipage_tiff, TiffStackWriter};
 #[cfg(feature = "hdf5")]
 pub use bundle::H5BundleWriter;
 pub use bundle::{

@@ -1,40 +1,39 @@
-//! TIFF frames and frame stacks.
+//! TIFF files: the writer of grayscale frames and stacks, and the TIFF side of the frame
+//! readers ([`FrameStack`](super::FrameStack), [`read_frame`](super::read_frame)).
 //!
-//! A *frame stack* is the image sequence of one camera: either a folder of single-page TIFF
-//! files (`.tif` / `.tiff`, any case, ordered by file name) or one multi-page TIFF file (pages
-//! in file order). [`FrameStack::open`] reads only the headers — size, bit depth, colour type of
-//! every frame — and checks that they agree; pixels are decoded one frame at a time, by
-//! [`FrameStack::frame`] (random access) or [`FrameStack::iter`] (streaming), so a long stack
-//! never sits decoded in memory.
+//! # What is read
 //!
-//! # Bit depth
+//! Decoding (strips or tiles; no compression, LZW, Deflate or PackBits; either byte order;
+//! BigTIFF) is the `tiff` crate's. On top of it:
 //!
-//! Grayscale frames with 8- or 16-bit unsigned samples are decoded to `f32` grey levels in the
-//! sensor's own range, `0 … 2^b − 1`, and the depth `b` is recorded in [`Frame::bit_depth`].
-//! High-speed cameras store 10- and 12-bit data in 16-bit samples; the true depth is then
-//! written in the standard TIFF tag `MaxSampleValue` (281) as `2^b − 1` (TIFF 6.0, section 8,
-//! "MaxSampleValue"). The reader honours that tag (depth = number of bits needed to hold it) and
-//! falls back to `BitsPerSample` when it is absent; [`write_frame_tiff`] and
-//! [`TiffStackWriter`] always write it. A pixel above `2^b − 1` is an error, not a silently
-//! wrong grey level. Bit-packed samples (`BitsPerSample` = 10 or 12) are not decoded by the
-//! `tiff` crate; such files give a clear error asking for 16-bit samples.
+//! - **Grey** 8- and 16-bit unsigned samples are the grey levels `0 … 2^b − 1`. High-speed
+//!   cameras store 10- and 12-bit data in 16-bit samples; the true depth is then written in the
+//!   standard tag `MaxSampleValue` (281) as `2^b − 1` (TIFF 6.0, section 8). The reader
+//!   honours that tag (depth = number of bits needed to hold it) and falls back to
+//!   `BitsPerSample`; [`write_frame_tiff`] and [`TiffStackWriter`] always write it. A pixel
+//!   above `2^b − 1` is an error, not a silently wrong grey level. Bit-packed samples
+//!   (`BitsPerSample` = 10 or 12) are refused with a clear error asking for 16-bit samples.
+//! - **Palette** (`PhotometricInterpretation` = RGBPalette, 8- or 16-bit indices): the
+//!   `tiff` crate refuses these, so the reader presents such a page to it as BlackIsZero (the
+//!   index samples decode like grey ones; the file is not changed, the two bytes of the tag
+//!   value are replaced as they are read) and looks every index up in the `ColorMap` tag
+//!   itself. The map's 16-bit values are scaled to the file's depth as Pillow does
+//!   (`TiffImagePlugin`: `value // 256` for 8-bit indices; 16-bit indices keep the 16-bit
+//!   values, as tifffile's raw map). A grey map (R = G = B for every entry) gives its grey
+//!   levels exactly; a colour map gives each entry's luminance (below). A map whose entries
+//!   are all below 256 is an 8-bit map written against the specification; it is taken as
+//!   8-bit, as libtiff's `tif_getimage.c` (`checkcmap`) does, with a note.
+//! - **RGB / RGBA** 8- or 16-bit (chunky or planar): the luminance
+//!   `Y = 0.299 R + 0.587 G + 0.114 B` (ITU-R BT.601 luma weights; alpha ignored), not
+//!   rounded; a pixel with R = G = B keeps that grey level exactly.
+//! - **Grey with extra samples** (grey + alpha): the grey sample.
 //!
-//! # Errors
-//!
-//! Every error names the file (and the page, for a multi-page file): a missing path, a folder
-//! with no TIFF file, an undecodable file, a colour or multi-channel image, signed or
-//! floating-point samples, a frame whose size differs from the first frame's
-//! ([`Error::FrameSizeMismatch`]) or whose bit depth differs.
-//!
-//! # Folder order
-//!
-//! File names are compared in *natural* order: runs of digits compare as numbers, so
-//! `img_2.tif` comes before `img_10.tif`; zero-padded names (`img_0002.tif`) sort the same way
-//! in plain and natural order. Hidden files (name starting with `.`) are skipped.
+//! Anything else (floating-point or signed samples, 32-bit integers, CMYK, YCbCr, Lab, …) is
+//! an error naming the file and what it holds.
 
-use std::cmp::Ordering;
+use std::collections::HashSet;
 use std::fs::File;
-use std::io::BufReader;
+use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::{Path, PathBuf};
 
 use tiff::decoder::{Decoder, DecodingResult};
@@ -42,17 +41,13 @@ use tiff::encoder::{colortype, TiffEncoder};
 use tiff::tags::Tag;
 use tiff::ColorType;
 
+use super::image::luminance;
+use super::stack::{page_path, Conversion, Header, Loc, READS};
 use super::Frame;
 use crate::error::{Error, Result};
 
-/// Read the first (or only) page of a TIFF file as one frame.
-pub fn read_frame(path: impl AsRef<Path>) -> Result<Frame> {
-    let path = path.as_ref();
-    let mut decoder = open_decoder(path)?;
-    let loc = Loc { path, page: None };
-    let header = read_header(&mut decoder, loc)?;
-    decode(&mut decoder, &header, loc)
-}
+// The readers' old home: `shockdic::io::tiff::FrameStack` and friends still resolve.
+pub use super::stack::{read_frame, FrameIter, FrameSource, FrameStack};
 
 /// Write one frame as a single-page grayscale TIFF (uncompressed).
 ///
@@ -226,501 +221,336 @@ fn dim_u32(n: usize, what: &str) -> Result<u32> {
     u32::try_from(n).map_err(|_| Error::invalid(what, format!("dimension {n} px is too large")))
 }
 
-/// Where the frames of a [`FrameStack`] come from.
+/// A TIFF file opened for reading: the `tiff` crate's decoder over a reader that shows the
+/// palette pages as grey (see the [module docs](self)).
+pub(crate) struct TiffFile {
+    decoder: Decoder<Patched<BufReader<File>>>,
+    /// Offsets of the image file directories whose photometric interpretation is RGBPalette.
+    palette_ifds: Vec<u64>,
+}
+
+/// How one page's samples become grey levels.
 #[derive(Debug, Clone, PartialEq)]
-pub enum FrameSource {
-    /// One single-page TIFF file per frame, in natural file-name order.
-    Folder {
-        /// The folder.
-        dir: PathBuf,
-        /// The frame files, in stack order.
-        files: Vec<PathBuf>,
-    },
-    /// The pages of one multi-page TIFF file, in file order.
-    MultiPage {
-        /// The file.
-        path: PathBuf,
-        /// Number of pages.
-        pages: usize,
+enum Layout {
+    /// One grey sample per pixel.
+    Grey,
+    /// Indices into the colour map; `lut[i]` is entry i's grey level.
+    Palette(Vec<f32>),
+    /// Several samples per pixel: luminance of the first three (`colour`), else the first.
+    Channels {
+        samples: usize,
+        planar: bool,
+        colour: bool,
     },
 }
 
-/// The image sequence of one camera, opened from a folder of TIFF files or one multi-page
-/// TIFF. Holds headers only; frames are decoded on demand (see the [module docs](self)).
-#[derive(Debug, Clone)]
-pub struct FrameStack {
-    source: FrameSource,
-    width: usize,
-    height: usize,
-    bit_depth: u8,
+/// The header of one TIFF page and how to decode it.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct TiffPage {
+    pub(crate) header: Header,
+    layout: Layout,
 }
 
-impl FrameStack {
-    /// Open a folder of TIFF files or one (multi-page) TIFF file, checking that every frame is
-    /// grayscale and has the first frame's size and bit depth.
-    pub fn open(path: impl AsRef<Path>) -> Result<Self> {
-        let path = path.as_ref();
-        let meta = std::fs::metadata(path).map_err(|e| Error::io(path, e))?;
-        if meta.is_dir() {
-            Self::open_folder(path)
-        } else {
-            Self::open_multipage(path)
-        }
-    }
-
-    /// Open a folder of single-page TIFF files (`.tif`/`.tiff`), ordered by file name.
-    /// Only the first page of each file is used.
-    pub fn open_folder(dir: impl AsRef<Path>) -> Result<Self> {
-        let dir = dir.as_ref();
-        let entries = std::fs::read_dir(dir).map_err(|e| Error::io(dir, e))?;
-        let mut files = Vec::new();
-        let mut others = 0usize;
-        for entry in entries {
-            let entry = entry.map_err(|e| Error::io(dir, e))?;
-            let path = entry.path();
-            let name = entry.file_name().to_string_lossy().into_owned();
-            if name.starts_with('.') || !path.is_file() {
-                continue;
-            }
-            let is_tiff = path
-                .extension()
-                .map(|e| {
-                    let e = e.to_string_lossy().to_ascii_lowercase();
-                    e == "tif" || e == "tiff"
-                })
-                .unwrap_or(false);
-            if is_tiff {
-                files.push(path);
-            } else {
-                others += 1;
-            }
-        }
-        if files.is_empty() {
-            return Err(Error::format(
-                dir,
-                format!(
-                    "no .tif/.tiff file in this folder ({others} other file(s)); \
-                     a frame stack is a folder of TIFF files or one multi-page TIFF"
-                ),
-            ));
-        }
-        files.sort_by(|a, b| natural_cmp(&file_name(a), &file_name(b)));
-
-        let mut first: Option<(Header, PathBuf)> = None;
-        for file in &files {
-            let mut decoder = open_decoder(file)?;
-            let loc = Loc {
-                path: file,
-                page: None,
-            };
-            let header = read_header(&mut decoder, loc)?;
-            match &first {
-                None => first = Some((header, file.clone())),
-                Some((h0, p0)) => check_same(h0, p0, &header, loc)?,
-            }
-        }
-        let (h0, _) = first.ok_or_else(|| Error::format(dir, "no frame"))?;
-        Ok(FrameStack {
-            source: FrameSource::Folder {
-                dir: dir.to_path_buf(),
-                files,
-            },
-            width: h0.width,
-            height: h0.height,
-            bit_depth: h0.bit_depth,
+impl TiffFile {
+    /// Open `path`; `all_pages`: find the palette pages of the whole file (a stack), else of
+    /// the first page only.
+    pub(crate) fn open(path: &Path, all_pages: bool) -> Result<Self> {
+        let file = File::open(path).map_err(|e| Error::io(path, e))?;
+        let mut reader = BufReader::new(file);
+        let max_pages = if all_pages { usize::MAX } else { 1 };
+        let (palette_ifds, patches) = scan_palette_ifds(&mut reader, max_pages);
+        reader
+            .seek(SeekFrom::Start(0))
+            .map_err(|e| Error::io(path, e))?;
+        let patched = Patched {
+            inner: reader,
+            pos: 0,
+            patches,
+        };
+        let decoder = Decoder::new(patched)
+            .map_err(|e| Error::format(path, format!("not a readable TIFF file: {e}")))?;
+        Ok(TiffFile {
+            decoder,
+            palette_ifds,
         })
     }
 
-    /// Open one TIFF file; each page is a frame (a single-page file is a one-frame stack).
-    pub fn open_multipage(path: impl AsRef<Path>) -> Result<Self> {
-        let path = path.as_ref();
-        let mut decoder = open_decoder(path)?;
-        let mut page = 0usize;
-        let h0 = read_header(
-            &mut decoder,
-            Loc {
-                path,
-                page: Some(0),
-            },
-        )?;
-        let p0 = page_path(path, 0);
-        while decoder.more_images() {
-            page += 1;
-            let loc = Loc {
-                path,
-                page: Some(page),
+    pub(crate) fn more_images(&self) -> bool {
+        self.decoder.more_images()
+    }
+
+    pub(crate) fn next_image(&mut self, loc: Loc) -> Result<()> {
+        self.decoder
+            .next_image()
+            .map_err(|e| loc.error(format!("cannot read page header: {e}")))
+    }
+
+    pub(crate) fn seek_to_image(&mut self, i: usize, loc: Loc) -> Result<()> {
+        self.decoder
+            .seek_to_image(i)
+            .map_err(|e| loc.error(format!("cannot seek to page: {e}")))
+    }
+
+    /// Read the current page's header.
+    pub(crate) fn page(&mut self, loc: Loc) -> Result<TiffPage> {
+        let fail = |m: String| loc.error(m);
+        let dec = &mut self.decoder;
+        let (w, h) = dec
+            .dimensions()
+            .map_err(|e| fail(format!("cannot read image size: {e}")))?;
+        let bits_tag = dec
+            .find_tag_unsigned_vec::<u16>(Tag::BitsPerSample)
+            .map_err(|e| fail(format!("cannot read BitsPerSample: {e}")))?
+            .unwrap_or_else(|| vec![1]);
+        let bits = bits_tag.iter().copied().max().unwrap_or(1);
+        let format = dec
+            .find_tag_unsigned_vec::<u16>(Tag::SampleFormat)
+            .map_err(|e| fail(format!("cannot read SampleFormat: {e}")))?
+            .unwrap_or_else(|| vec![1]);
+        if let Some(&f) = format.iter().find(|&&f| f != 1) {
+            let what = match f {
+                2 => "signed integer",
+                3 => "float",
+                _ => "undefined-format",
             };
-            decoder
-                .next_image()
-                .map_err(|e| loc.error(format!("cannot read page header: {e}")))?;
-            let header = read_header(&mut decoder, loc)?;
-            check_same(&h0, &p0, &header, loc)?;
+            return Err(fail(format!("{bits}-bit {what} samples; {READS}")));
         }
-        Ok(FrameStack {
-            source: FrameSource::MultiPage {
-                path: path.to_path_buf(),
-                pages: page + 1,
-            },
-            width: h0.width,
-            height: h0.height,
-            bit_depth: h0.bit_depth,
-        })
-    }
-
-    /// Number of frames.
-    pub fn len(&self) -> usize {
-        match &self.source {
-            FrameSource::Folder { files, .. } => files.len(),
-            FrameSource::MultiPage { pages, .. } => *pages,
-        }
-    }
-
-    /// Whether the stack has no frame (never true for an opened stack).
-    pub fn is_empty(&self) -> bool {
-        self.len() == 0
-    }
-
-    /// Frame width in pixels.
-    pub fn width(&self) -> usize {
-        self.width
-    }
-
-    /// Frame height in pixels.
-    pub fn height(&self) -> usize {
-        self.height
-    }
-
-    /// Bit depth shared by all frames (8, 10, 12, 16, …; see the module docs).
-    pub fn bit_depth(&self) -> u8 {
-        self.bit_depth
-    }
-
-    /// Where the frames come from.
-    pub fn source(&self) -> &FrameSource {
-        &self.source
-    }
-
-    /// The files behind the stack: one per frame for a folder, the single file for a
-    /// multi-page TIFF.
-    pub fn paths(&self) -> &[PathBuf] {
-        match &self.source {
-            FrameSource::Folder { files, .. } => files,
-            FrameSource::MultiPage { path, .. } => std::slice::from_ref(path),
-        }
-    }
-
-    /// A human-readable name of frame `i`: its file, or `file [page i]`.
-    pub fn label(&self, i: usize) -> String {
-        match &self.source {
-            FrameSource::Folder { files, .. } => files
-                .get(i)
-                .map(|f| f.display().to_string())
-                .unwrap_or_else(|| format!("frame {i}")),
-            FrameSource::MultiPage { path, .. } => page_label(path, i),
-        }
-    }
-
-    /// Decode frame `i` (0-based).
-    pub fn frame(&self, i: usize) -> Result<Frame> {
-        if i >= self.len() {
-            let at = match &self.source {
-                FrameSource::Folder { dir, .. } => dir,
-                FrameSource::MultiPage { path, .. } => path,
-            };
-            return Err(Error::format(
-                at,
-                format!(
-                    "frame index {i} is past the end of this {}-frame stack",
-                    self.len()
-                ),
-            ));
-        }
-        match &self.source {
-            FrameSource::Folder { files, .. } => {
-                let file = &files[i];
-                let mut decoder = open_decoder(file)?;
-                let loc = Loc {
-                    path: file,
-                    page: None,
-                };
-                self.decode_checked(&mut decoder, loc)
-            }
-            FrameSource::MultiPage { path, .. } => {
-                let mut decoder = open_decoder(path)?;
-                let loc = Loc {
-                    path,
-                    page: Some(i),
-                };
-                decoder
-                    .seek_to_image(i)
-                    .map_err(|e| loc.error(format!("cannot seek to page: {e}")))?;
-                self.decode_checked(&mut decoder, loc)
-            }
-        }
-    }
-
-    /// Stream the frames in order, decoding one at a time.
-    pub fn iter(&self) -> FrameIter<'_> {
-        FrameIter {
-            stack: self,
-            next: 0,
-            decoder: None,
-        }
-    }
-
-    /// Header check (the file may have changed since `open`) then decode.
-    fn decode_checked(&self, decoder: &mut Decoder<BufReader<File>>, loc: Loc) -> Result<Frame> {
-        let header = read_header(decoder, loc)?;
-        let expected = Header {
-            width: self.width,
-            height: self.height,
-            bits_per_sample: header.bits_per_sample,
-            bit_depth: self.bit_depth,
+        let photometric = dec
+            .find_tag_unsigned::<u16>(Tag::PhotometricInterpretation)
+            .ok()
+            .flatten();
+        let samples = dec
+            .find_tag_unsigned::<u16>(Tag::SamplesPerPixel)
+            .ok()
+            .flatten()
+            .unwrap_or(1);
+        let planar = dec
+            .find_tag_unsigned::<u16>(Tag::PlanarConfiguration)
+            .ok()
+            .flatten()
+            == Some(2);
+        let ifd = dec.ifd_pointer().map(|p| p.0);
+        let palette = ifd.is_some_and(|p| self.palette_ifds.contains(&p));
+        let color = dec.colortype().map_err(|e| {
+            fail(format!(
+                "{} image with {samples} × {bits}-bit samples ({e}); {READS}",
+                photometric_name(photometric)
+            ))
+        })?;
+        let header = |bit_depth: u8, conversion: Option<Conversion>| Header {
+            width: w as usize,
+            height: h as usize,
+            bit_depth,
+            conversion,
         };
-        let first = match &self.source {
-            FrameSource::Folder { files, .. } => files[0].clone(),
-            FrameSource::MultiPage { path, .. } => page_path(path, 0),
+        let channels = |colour| Layout::Channels {
+            samples: usize::from(samples),
+            planar,
+            colour,
         };
-        check_same(&expected, &first, &header, loc)?;
-        decode(decoder, &header, loc)
-    }
-}
-
-impl<'a> IntoIterator for &'a FrameStack {
-    type Item = Result<Frame>;
-    type IntoIter = FrameIter<'a>;
-    fn into_iter(self) -> FrameIter<'a> {
-        self.iter()
-    }
-}
-
-/// Streaming iterator over the frames of a [`FrameStack`]; yields one decoded frame (or the
-/// error of that frame) per step. A multi-page file is kept open between steps.
-pub struct FrameIter<'a> {
-    stack: &'a FrameStack,
-    next: usize,
-    decoder: Option<Decoder<BufReader<File>>>,
-}
-
-impl Iterator for FrameIter<'_> {
-    type Item = Result<Frame>;
-
-    fn next(&mut self) -> Option<Result<Frame>> {
-        let i = self.next;
-        if i >= self.stack.len() {
-            return None;
-        }
-        self.next += 1;
-        match &self.stack.source {
-            FrameSource::Folder { .. } => Some(self.stack.frame(i)),
-            FrameSource::MultiPage { path, .. } => Some(self.next_page(path, i)),
-        }
-    }
-
-    fn size_hint(&self) -> (usize, Option<usize>) {
-        let n = self.stack.len().saturating_sub(self.next);
-        (n, Some(n))
-    }
-}
-
-impl ExactSizeIterator for FrameIter<'_> {}
-
-impl FrameIter<'_> {
-    fn next_page(&mut self, path: &Path, i: usize) -> Result<Frame> {
-        let loc = Loc {
-            path,
-            page: Some(i),
-        };
-        let mut decoder = match self.decoder.take() {
-            Some(mut d) => {
-                d.next_image()
-                    .map_err(|e| loc.error(format!("cannot read page header: {e}")))?;
-                d
-            }
-            None => {
-                let mut d = open_decoder(path)?;
-                if i > 0 {
-                    d.seek_to_image(i)
-                        .map_err(|e| loc.error(format!("cannot seek to page: {e}")))?;
+        let page = match color {
+            ColorType::Gray(b @ (8 | 16)) if palette => {
+                let map = dec
+                    .find_tag_unsigned_vec::<u16>(Tag::ColorMap)
+                    .map_err(|e| fail(format!("cannot read ColorMap: {e}")))?
+                    .ok_or_else(|| fail("palette image without a ColorMap tag".to_string()))?;
+                let (lut, conversion) = palette_lut(&map, b).map_err(fail)?;
+                TiffPage {
+                    header: header(b, conversion),
+                    layout: Layout::Palette(lut),
                 }
-                d
+            }
+            ColorType::Gray(b) if palette => {
+                return Err(fail(format!(
+                    "{b}-bit palette indices; shockdic reads palette images with 8- or 16-bit \
+                     indices (or {READS})"
+                )))
+            }
+            ColorType::Gray(b @ (8 | 16)) => TiffPage {
+                header: header(max_sample_depth(dec, b).map_err(fail)?, None),
+                layout: Layout::Grey,
+            },
+            ColorType::Gray(b) => {
+                return Err(fail(format!(
+                    "{b}-bit packed grayscale samples are not supported; store {b}-bit frames \
+                     in 16-bit samples with MaxSampleValue = {} (as write_frame_tiff does)",
+                    if b < 32 { (1u64 << b) - 1 } else { u64::MAX }
+                )))
+            }
+            ColorType::RGB(b @ (8 | 16)) => TiffPage {
+                header: header(b, Some(Conversion::Rgb)),
+                layout: channels(true),
+            },
+            ColorType::RGBA(b @ (8 | 16)) => TiffPage {
+                header: header(b, Some(Conversion::Rgba)),
+                layout: channels(true),
+            },
+            ColorType::Multiband {
+                bit_depth: b @ (8 | 16),
+                num_samples,
+            } if num_samples >= 2 && photometric == Some(1) => TiffPage {
+                header: header(b, Some(Conversion::GreyExtra)),
+                layout: channels(false),
+            },
+            other => {
+                return Err(fail(format!(
+                    "{} image ({other:?}); {READS}",
+                    photometric_name(photometric)
+                )))
             }
         };
-        let frame = self.stack.decode_checked(&mut decoder, loc)?;
-        self.decoder = Some(decoder);
-        Ok(frame)
+        Ok(page)
+    }
+
+    /// Decode the current page, whose header is `page`.
+    pub(crate) fn decode(&mut self, page: &TiffPage, loc: Loc) -> Result<Frame> {
+        let fail = |m: String| loc.error(m);
+        let h = &page.header;
+        let n = h.width * h.height;
+        let mut buf = DecodingResult::U8(Vec::new());
+        self.decoder
+            .read_image_to_buffer(&mut buf)
+            .map_err(|e| fail(format!("cannot decode pixels: {e}")))?;
+        let max = (1u32 << h.bit_depth) - 1;
+        let data = match (&page.layout, &buf) {
+            (Layout::Grey, DecodingResult::U8(v)) => to_levels(v, n, max, &fail)?,
+            (Layout::Grey, DecodingResult::U16(v)) => to_levels(v, n, max, &fail)?,
+            (Layout::Palette(lut), DecodingResult::U8(v)) => lookup(v, n, lut, &fail)?,
+            (Layout::Palette(lut), DecodingResult::U16(v)) => lookup(v, n, lut, &fail)?,
+            (
+                &Layout::Channels {
+                    samples,
+                    planar,
+                    colour,
+                },
+                DecodingResult::U8(v),
+            ) => to_grey(v, n, samples, planar, colour, &fail)?,
+            (
+                &Layout::Channels {
+                    samples,
+                    planar,
+                    colour,
+                },
+                DecodingResult::U16(v),
+            ) => to_grey(v, n, samples, planar, colour, &fail)?,
+            _ => {
+                return Err(fail(format!(
+                    "decoded samples are not unsigned 8- or 16-bit integers; {READS}"
+                )))
+            }
+        };
+        Ok(Frame {
+            width: h.width,
+            height: h.height,
+            bit_depth: h.bit_depth,
+            data,
+        })
     }
 }
 
-/// What the header of one frame says.
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Header {
-    width: usize,
-    height: usize,
-    /// Container size: 8 or 16.
-    bits_per_sample: u8,
-    /// True depth (from MaxSampleValue, else `bits_per_sample`).
-    bit_depth: u8,
-}
-
-fn open_decoder(path: &Path) -> Result<Decoder<BufReader<File>>> {
-    let file = File::open(path).map_err(|e| Error::io(path, e))?;
-    Decoder::new(BufReader::new(file))
-        .map_err(|e| Error::format(path, format!("not a readable TIFF file: {e}")))
-}
-
-fn file_name(p: &Path) -> String {
-    p.file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default()
-}
-
-fn page_label(path: &Path, page: usize) -> String {
-    format!("{} [page {page}]", path.display())
-}
-
-/// A path naming one page, for errors that carry a `PathBuf`.
-fn page_path(path: &Path, page: usize) -> PathBuf {
-    PathBuf::from(page_label(path, page))
-}
-
-/// Where a frame lives: its file and, inside a multi-page file, its page.
-#[derive(Debug, Clone, Copy)]
-struct Loc<'a> {
-    path: &'a Path,
-    page: Option<usize>,
-}
-
-impl Loc<'_> {
-    /// An error about this frame, naming the file (and page).
-    fn error(&self, message: String) -> Error {
-        match self.page {
-            None => Error::format(self.path, message),
-            Some(p) => Error::format(self.path, format!("page {p}: {message}")),
-        }
-    }
-
-    /// A path naming this frame, for errors that carry a `PathBuf`.
-    fn frame_path(&self) -> PathBuf {
-        match self.page {
-            None => self.path.to_path_buf(),
-            Some(p) => page_path(self.path, p),
-        }
+fn photometric_name(p: Option<u16>) -> String {
+    match p {
+        Some(0) => "WhiteIsZero grey".into(),
+        Some(1) => "BlackIsZero grey".into(),
+        Some(2) => "RGB".into(),
+        Some(3) => "palette (RGBPalette)".into(),
+        Some(4) => "transparency-mask".into(),
+        Some(5) => "CMYK (separated)".into(),
+        Some(6) => "YCbCr".into(),
+        Some(8..=10) => "CIE/ICC/ITU Lab".into(),
+        Some(v) => format!("photometric interpretation {v}"),
+        None => "an image without PhotometricInterpretation".into(),
     }
 }
 
-fn read_header(decoder: &mut Decoder<BufReader<File>>, loc: Loc) -> Result<Header> {
-    let fail = |m: String| loc.error(m);
-    let (w, h) = decoder
-        .dimensions()
-        .map_err(|e| fail(format!("cannot read image size: {e}")))?;
-    let color = decoder
-        .colortype()
-        .map_err(|e| fail(format!("unsupported image type: {e}")))?;
-    let bits = match color {
-        ColorType::Gray(8) => 8u8,
-        ColorType::Gray(16) => 16u8,
-        ColorType::Gray(b) => {
-            return Err(fail(format!(
-                "{b}-bit packed grayscale samples are not supported; store {b}-bit frames in \
-                 16-bit samples with MaxSampleValue = {} (as write_frame_tiff does)",
-                if b < 32 { (1u64 << b) - 1 } else { u64::MAX }
-            )))
-        }
-        other => {
-            return Err(fail(format!(
-                "colour or multi-channel image ({other:?}); frames must be single-channel \
-                 grayscale, convert the images to grayscale first"
-            )))
-        }
-    };
-    let format = decoder
-        .find_tag_unsigned_vec::<u16>(Tag::SampleFormat)
-        .map_err(|e| fail(format!("cannot read SampleFormat: {e}")))?;
-    if let Some(f) = format {
-        if f.iter().any(|&v| v != 1) {
-            return Err(fail(format!(
-                "samples are signed or floating point (SampleFormat {f:?}); frames must hold \
-                 unsigned integer grey levels"
-            )));
-        }
-    }
-    let max_sample = decoder
+/// The true depth of grey samples from `MaxSampleValue`, else `bits`.
+fn max_sample_depth(
+    dec: &mut Decoder<Patched<BufReader<File>>>,
+    bits: u8,
+) -> std::result::Result<u8, String> {
+    let max_sample = dec
         .find_tag_unsigned_vec::<u32>(Tag::MaxSampleValue)
-        .map_err(|e| fail(format!("cannot read MaxSampleValue: {e}")))?
+        .map_err(|e| format!("cannot read MaxSampleValue: {e}"))?
         .and_then(|v| v.into_iter().max());
-    let bit_depth = match max_sample {
-        None => bits,
-        Some(0) => return Err(fail("MaxSampleValue is 0".to_string())),
+    match max_sample {
+        None => Ok(bits),
+        Some(0) => Err("MaxSampleValue is 0".to_string()),
         Some(m) => {
             let depth = (32 - m.leading_zeros()) as u8;
             if depth > bits {
-                return Err(fail(format!(
+                return Err(format!(
                     "MaxSampleValue {m} does not fit in {bits}-bit samples"
-                )));
+                ));
             }
-            depth
+            Ok(depth)
         }
-    };
-    Ok(Header {
-        width: w as usize,
-        height: h as usize,
-        bits_per_sample: bits,
-        bit_depth,
-    })
+    }
 }
 
-fn check_same(first: &Header, first_path: &Path, this: &Header, loc: Loc) -> Result<()> {
-    if (first.width, first.height) != (this.width, this.height) {
-        return Err(Error::FrameSizeMismatch {
-            path: loc.frame_path(),
-            expected_w: first.width,
-            expected_h: first.height,
-            got_w: this.width,
-            got_h: this.height,
-        });
+/// The grey level of every palette index, from the `ColorMap` tag (all red values, then all
+/// green, then all blue; 16-bit each) of a `bits`-bit palette image.
+fn palette_lut(
+    map: &[u16],
+    bits: u8,
+) -> std::result::Result<(Vec<f32>, Option<Conversion>), String> {
+    let n = 1usize << bits;
+    if map.len() != 3 * n {
+        return Err(format!(
+            "ColorMap has {} values, but {bits}-bit indices need 3 × {n}",
+            map.len()
+        ));
     }
-    if first.bit_depth != this.bit_depth {
-        return Err(loc.error(format!(
-            "frame is {}-bit but the stack's first frame ({}) is {}-bit; all frames of a \
-             stack must share one bit depth",
-            this.bit_depth,
-            first_path.display(),
-            first.bit_depth,
+    let (r, rest) = map.split_at(n);
+    let (g, b) = rest.split_at(n);
+    let grey = (0..n).all(|i| r[i] == g[i] && g[i] == b[i]);
+    // Pillow: `b // 256` for an 8-bit image; libtiff takes a map with no entry ≥ 256 as an
+    // 8-bit map (written against the specification) and keeps it.
+    let eight_bit_map = bits == 8 && map.iter().all(|&v| v < 256) && map.iter().any(|&v| v > 0);
+    let scale = |v: u16| -> f32 {
+        if bits == 8 && !eight_bit_map {
+            f32::from(v >> 8)
+        } else {
+            f32::from(v)
+        }
+    };
+    let lut = (0..n)
+        .map(|i| luminance(scale(r[i]), scale(g[i]), scale(b[i])))
+        .collect();
+    let conversion = match (eight_bit_map, grey) {
+        (true, grey) => Some(Conversion::EightBitColorMap { colour: !grey }),
+        (false, true) => None,
+        (false, false) => Some(Conversion::ColourPalette),
+    };
+    Ok((lut, conversion))
+}
+
+fn lookup<T: Copy + Into<u32>>(
+    samples: &[T],
+    n: usize,
+    lut: &[f32],
+    fail: &impl Fn(String) -> Error,
+) -> Result<Vec<f32>> {
+    if samples.len() < n {
+        return Err(fail(format!(
+            "decoded {} samples for {n} pixels",
+            samples.len()
         )));
     }
-    Ok(())
+    samples[..n]
+        .iter()
+        .map(|&s| {
+            let i: u32 = s.into();
+            lut.get(i as usize)
+                .copied()
+                .ok_or_else(|| fail(format!("palette index {i} is past the ColorMap")))
+        })
+        .collect()
 }
 
-fn decode(decoder: &mut Decoder<BufReader<File>>, header: &Header, loc: Loc) -> Result<Frame> {
-    let fail = |m: String| loc.error(m);
-    let n = header.width * header.height;
-    let max = (1u32 << header.bit_depth) - 1;
-    let image = decoder
-        .read_image()
-        .map_err(|e| fail(format!("cannot decode pixels: {e}")))?;
-    let data: Vec<f32> = match image {
-        DecodingResult::U8(v) => to_levels(&v, n, max, u32::from, &fail)?,
-        DecodingResult::U16(v) => to_levels(&v, n, max, u32::from, &fail)?,
-        _ => {
-            return Err(fail(
-                "decoded samples are not unsigned 8- or 16-bit integers".to_string(),
-            ))
-        }
-    };
-    Ok(Frame {
-        width: header.width,
-        height: header.height,
-        bit_depth: header.bit_depth,
-        data,
-    })
-}
-
-fn to_levels<T: Copy>(
+fn to_levels<T: Copy + Into<u32>>(
     samples: &[T],
     n: usize,
     max: u32,
-    to_u32: impl Fn(T) -> u32,
     fail: &impl Fn(String) -> Error,
 ) -> Result<Vec<f32>> {
     if samples.len() < n {
@@ -731,7 +561,7 @@ fn to_levels<T: Copy>(
     }
     let mut out = Vec::with_capacity(n);
     for (i, &s) in samples[..n].iter().enumerate() {
-        let v = to_u32(s);
+        let v: u32 = s.into();
         if v > max {
             return Err(fail(format!(
                 "grey level {v} at pixel index {i} exceeds MaxSampleValue {max}"
@@ -742,68 +572,177 @@ fn to_levels<T: Copy>(
     Ok(out)
 }
 
-/// Natural order of file names: digit runs compare by value, other characters as text.
-fn natural_cmp(a: &str, b: &str) -> Ordering {
-    let (mut a, mut b) = (a.as_bytes(), b.as_bytes());
-    loop {
-        match (a.first(), b.first()) {
-            (None, None) => return Ordering::Equal,
-            (None, Some(_)) => return Ordering::Less,
-            (Some(_), None) => return Ordering::Greater,
-            (Some(x), Some(y)) if x.is_ascii_digit() && y.is_ascii_digit() => {
-                let da = a.iter().take_while(|c| c.is_ascii_digit()).count();
-                let db = b.iter().take_while(|c| c.is_ascii_digit()).count();
-                let (na, ra) = a.split_at(da);
-                let (nb, rb) = b.split_at(db);
-                let strip = |s: &[u8]| -> usize { s.iter().take_while(|&&c| c == b'0').count() };
-                let (ta, tb) = (&na[strip(na)..], &nb[strip(nb)..]);
-                let ord = ta
-                    .len()
-                    .cmp(&tb.len())
-                    .then_with(|| ta.cmp(tb))
-                    .then_with(|| na.len().cmp(&nb.len()));
-                if ord != Ordering::Equal {
-                    return ord;
-                }
-                a = ra;
-                b = rb;
-            }
-            (Some(x), Some(y)) => {
-                if x != y {
-                    return x.cmp(y);
-                }
-                a = &a[1..];
-                b = &b[1..];
-            }
+/// Grey levels of multi-sample pixels: the luminance of samples 0–2 (`colour`) or sample 0.
+fn to_grey<T: Copy + Into<f32>>(
+    v: &[T],
+    n: usize,
+    samples: usize,
+    planar: bool,
+    colour: bool,
+    fail: &impl Fn(String) -> Error,
+) -> Result<Vec<f32>> {
+    if v.len() < n * samples {
+        return Err(fail(format!(
+            "decoded {} samples for {n} pixels of {samples} samples{}",
+            v.len(),
+            if planar { " (planar)" } else { "" }
+        )));
+    }
+    let at = |i: usize, c: usize| -> f32 {
+        if planar {
+            v[c * n + i].into()
+        } else {
+            v[i * samples + c].into()
         }
+    };
+    Ok((0..n)
+        .map(|i| {
+            if colour {
+                luminance(at(i, 0), at(i, 1), at(i, 2))
+            } else {
+                at(i, 0)
+            }
+        })
+        .collect())
+}
+
+/// A reader that replaces single bytes at given offsets as they are read: it shows the
+/// `tiff` crate a palette page's PhotometricInterpretation as BlackIsZero.
+struct Patched<R> {
+    inner: R,
+    pos: u64,
+    /// `(offset, byte)`, sorted by offset.
+    patches: Vec<(u64, u8)>,
+}
+
+impl<R: Read> Read for Patched<R> {
+    fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        let n = self.inner.read(buf)?;
+        let end = self.pos + n as u64;
+        let first = self.patches.partition_point(|p| p.0 < self.pos);
+        for &(off, byte) in self.patches[first..].iter().take_while(|p| p.0 < end) {
+            buf[(off - self.pos) as usize] = byte;
+        }
+        self.pos = end;
+        Ok(n)
     }
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn natural_order_compares_numbers_by_value() {
-        let mut names = vec![
-            "img_10.tif",
-            "img_2.tif",
-            "img_1.tif",
-            "img_0003.tif",
-            "a.tif",
-        ];
-        names.sort_by(|a, b| natural_cmp(a, b));
-        assert_eq!(
-            names,
-            vec![
-                "a.tif",
-                "img_1.tif",
-                "img_2.tif",
-                "img_0003.tif",
-                "img_10.tif"
-            ]
-        );
-        assert_eq!(natural_cmp("f007.tif", "f007.tif"), Ordering::Equal);
-        assert_eq!(natural_cmp("f07.tif", "f007.tif"), Ordering::Less);
+impl<R: Seek> Seek for Patched<R> {
+    fn seek(&mut self, from: SeekFrom) -> std::io::Result<u64> {
+        self.pos = self.inner.seek(from)?;
+        Ok(self.pos)
     }
+}
+
+/// Walk the chain of image file directories (classic TIFF or BigTIFF, up to `max_pages`)
+/// and return the offsets of those whose PhotometricInterpretation (tag 262, one SHORT) is
+/// RGBPalette (3), with the byte patches that make it BlackIsZero (1). A malformed chain just
+/// ends the walk: the `tiff` crate then reports the problem.
+fn scan_palette_ifds<R: Read + Seek>(r: &mut R, max_pages: usize) -> (Vec<u64>, Vec<(u64, u8)>) {
+    let mut ifds = Vec::new();
+    let mut patches = Vec::new();
+    let _ = scan_chain(r, max_pages, &mut ifds, &mut patches);
+    patches.sort_unstable();
+    (ifds, patches)
+}
+
+fn scan_chain<R: Read + Seek>(
+    r: &mut R,
+    max_pages: usize,
+    ifds: &mut Vec<u64>,
+    patches: &mut Vec<(u64, u8)>,
+) -> std::io::Result<()> {
+    let mut head = [0u8; 16];
+    r.seek(SeekFrom::Start(0))?;
+    r.read_exact(&mut head[..8])?;
+    let le = match &head[..2] {
+        b"II" => true,
+        b"MM" => false,
+        _ => return Ok(()),
+    };
+    let u16_of = |b: &[u8]| {
+        let a = [b[0], b[1]];
+        if le {
+            u16::from_le_bytes(a)
+        } else {
+            u16::from_be_bytes(a)
+        }
+    };
+    let u32_of = |b: &[u8]| {
+        let a = [b[0], b[1], b[2], b[3]];
+        if le {
+            u32::from_le_bytes(a)
+        } else {
+            u32::from_be_bytes(a)
+        }
+    };
+    let u64_of = |b: &[u8]| {
+        let mut a = [0u8; 8];
+        a.copy_from_slice(&b[..8]);
+        if le {
+            u64::from_le_bytes(a)
+        } else {
+            u64::from_be_bytes(a)
+        }
+    };
+    let big = match u16_of(&head[2..4]) {
+        42 => false,
+        43 => true,
+        _ => return Ok(()),
+    };
+    let mut next = if big {
+        r.read_exact(&mut head[8..16])?;
+        u64_of(&head[8..16])
+    } else {
+        u64::from(u32_of(&head[4..8]))
+    };
+    // Entry: tag, type, count, value (classic 2+2+4+4 bytes, BigTIFF 2+2+8+8).
+    let (entry_len, value_at) = if big { (20usize, 12usize) } else { (12, 8) };
+    let (one_lo, one_hi) = if le { (1u8, 0u8) } else { (0u8, 1u8) };
+    let mut seen = HashSet::new();
+    while next != 0 && seen.len() < max_pages && seen.insert(next) {
+        r.seek(SeekFrom::Start(next))?;
+        let count = if big {
+            let mut b = [0u8; 8];
+            r.read_exact(&mut b)?;
+            u64_of(&b)
+        } else {
+            let mut b = [0u8; 2];
+            r.read_exact(&mut b)?;
+            u64::from(u16_of(&b))
+        };
+        if count > 1 << 16 {
+            return Ok(());
+        }
+        let table = next + if big { 8 } else { 2 };
+        let mut entries = vec![0u8; count as usize * entry_len];
+        r.read_exact(&mut entries)?;
+        for (k, e) in entries.chunks_exact(entry_len).enumerate() {
+            let one_value = if big {
+                u64_of(&e[4..12]) == 1
+            } else {
+                u32_of(&e[4..8]) == 1
+            };
+            if u16_of(&e[0..2]) == 262
+                && u16_of(&e[2..4]) == 3
+                && one_value
+                && u16_of(&e[value_at..value_at + 2]) == 3
+            {
+                let at = table + (k * entry_len + value_at) as u64;
+                ifds.push(next);
+                patches.push((at, one_lo));
+                patches.push((at + 1, one_hi));
+            }
+        }
+        let mut b = [0u8; 8];
+        next = if big {
+            r.read_exact(&mut b)?;
+            u64_of(&b)
+        } else {
+            r.read_exact(&mut b[..4])?;
+            u64::from(u32_of(&b[..4]))
+        };
+    }
+    Ok(())
 }

@@ -5,7 +5,7 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 
-use crate::io::FrameStack;
+use crate::io::{layout, FrameStack};
 use crate::{Error, Result};
 
 /// `experiment.toml`: timing of the frames and the sample's properties.
@@ -21,6 +21,8 @@ use crate::{Error, Result};
 /// rho0 = 1483.62                 # kg/m³, for the shock metrics (or --rho0)
 /// c0 = 2900.0                    # m/s, optional (Bland, viscosity)
 /// s = 1.49                       # optional
+/// cam_suffix = ["_0", "_1"]      # optional: both cameras' files in frames/, told apart by
+///                                # these file-name suffixes (see crate::io::layout)
 /// ```
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -53,6 +55,12 @@ pub struct ExperimentInfo {
     /// Hugoniot slope, dimensionless (key `s`, or `hugoniot_slope`).
     #[serde(default, alias = "hugoniot_slope")]
     pub s: Option<f64>,
+    /// File-name suffixes of camera 0 and camera 1 when both cameras' frames are in
+    /// `frames/` itself (`frame-0000_0.tif`, `frame-0000_1.tif`); detected when absent and
+    /// there is no `frames/cam0` (see [`crate::io::layout`]). `process --cam-suffix`
+    /// overrides it.
+    #[serde(default)]
+    pub cam_suffix: Option<[String; 2]>,
 }
 
 impl ExperimentInfo {
@@ -88,6 +96,9 @@ impl ExperimentInfo {
                     format!("cameras = {c}: 1 (2-D DIC) or 2 (stereo)"),
                 ));
             }
+        }
+        if let Some(s) = &info.cam_suffix {
+            crate::io::layout::check_suffixes(s).map_err(|e| e.in_file(&path))?;
         }
         for (name, v) in [
             ("thickness_m", info.thickness_m),
@@ -163,14 +174,26 @@ fn missing_time() -> f64 {
 }
 
 /// How many cameras `process` uses: 1 when `experiment.toml` says `cameras = 1` or there is
-/// no `frames/cam1` folder (2-D DIC of cam0), else 2.
+/// neither a `frames/cam1` folder nor a camera-suffix layout in `frames/` (2-D DIC of cam0),
+/// else 2.
 pub fn camera_count(dir: &Path, info: &ExperimentInfo) -> usize {
     match info.cameras {
         Some(1) => 1,
         Some(_) => 2,
-        None if dir.join("frames").join("cam1").exists() => 2,
+        None if layout::has_two_cameras(&dir.join("frames"), info.cam_suffix.as_ref()) => 2,
         None => 1,
     }
+}
+
+/// [`ExperimentInfo::load`], with `cam_suffix` replaced by `overrides` when given
+/// (`process --cam-suffix`).
+pub fn load_info(dir: &Path, overrides: Option<&[String; 2]>) -> Result<ExperimentInfo> {
+    let mut info = ExperimentInfo::load(dir)?;
+    if let Some(s) = overrides {
+        layout::check_suffixes(s)?;
+        info.cam_suffix = Some(s.clone());
+    }
+    Ok(info)
 }
 
 /// The `experiment.toml` that `shockdic init` writes: every key [`ExperimentInfo`] reads,
@@ -197,6 +220,11 @@ pub const TEMPLATE: &str = r#"# experiment.toml: timing of the frames and the sa
 # Number of cameras (optional): 2 for stereo, 1 for 2-D DIC of cam0 (also chosen when
 # there is no frames/cam1 folder).
 # cameras = 2
+
+# Both cameras' frames in frames/ itself, told apart by a file-name suffix (optional; or
+# process --cam-suffix): frames/shot-0000_0.tif, frames/shot-0000_1.tif, ... Detected
+# without this key when there is no frames/cam0 and every image ends in one of two suffixes.
+# cam_suffix = ["_0", "_1"]
 
 # Image scale at the specimen, m/px (> 0): required for 2-D DIC, informative for stereo.
 # 70 um/px: 70e-6.
@@ -248,12 +276,8 @@ pub fn init(dir: &Path) -> Result<PathBuf> {
 /// The two cameras' frame stacks of an experiment folder, checked against each other and
 /// against `experiment.toml`.
 pub fn open_stacks(dir: &Path, info: &ExperimentInfo) -> Result<[FrameStack; 2]> {
-    let paths: [PathBuf; 2] = [
-        dir.join("frames").join("cam0"),
-        dir.join("frames").join("cam1"),
-    ];
-    let s0 = FrameStack::open(&paths[0])?;
-    let s1 = FrameStack::open(&paths[1])?;
+    let [s0, s1] = layout::camera_stacks(&dir.join("frames"), info.cam_suffix.as_ref())?;
+    let paths: [PathBuf; 2] = [s0.location(), s1.location()];
     check_numbering(&s0)?;
     check_numbering(&s1)?;
     if s0.len() != s1.len() {
@@ -303,10 +327,10 @@ pub fn open_stacks(dir: &Path, info: &ExperimentInfo) -> Result<[FrameStack; 2]>
 /// the numbering is a missing frame: refuse it rather than silently shift the times.
 pub fn check_numbering(stack: &FrameStack) -> Result<()> {
     let paths = stack.paths();
-    let numbers: Option<Vec<u64>> = paths
-        .iter()
-        .map(|p| {
-            let stem = p.file_stem()?.to_string_lossy().into_owned();
+    let numbers: Option<Vec<u64>> = (0..paths.len())
+        .map(|i| {
+            // Without the camera suffix: `shot-0007_1` is frame 7.
+            let stem = stack.frame_stem(i)?;
             let digits: String = stem
                 .chars()
                 .rev()

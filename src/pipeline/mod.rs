@@ -98,6 +98,9 @@ pub struct ProcessConfig {
     /// Plausibility guards ([`crate::guards`]) on experiment.toml, the sample's
     /// properties, the window and the metrics; `false` is `--no-guards`.
     pub guards: bool,
+    /// File-name suffixes of the two cameras in a one-folder layout (`--cam-suffix`;
+    /// overrides experiment.toml's `cam_suffix`; see [`crate::io::layout`]).
+    pub cam_suffix: Option<[String; 2]>,
 }
 
 impl Default for ProcessConfig {
@@ -138,6 +141,7 @@ impl Default for ProcessConfig {
             macro_only: false,
             progress: false,
             guards: true,
+            cam_suffix: None,
         }
     }
 }
@@ -260,7 +264,7 @@ pub fn run(
     cfg: &ProcessConfig,
     on_stage: impl FnMut(&StageTime),
 ) -> Result<ProcessOutcome> {
-    let info = ExperimentInfo::load(expdir)?;
+    let info = experiment::load_info(expdir, cfg.cam_suffix.as_ref())?;
     if experiment::camera_count(expdir, &info) == 1 {
         return Ok(ProcessOutcome::Planar(Box::new(process_2d(
             expdir, out, cfg, on_stage,
@@ -321,7 +325,7 @@ fn process_inner(
 ) -> Result<(ProcessSummary, Option<Tracked>)> {
     cfg.validate()?;
     let start = Instant::now();
-    let info = ExperimentInfo::load(expdir)?;
+    let info = experiment::load_info(expdir, cfg.cam_suffix.as_ref())?;
     let epath = expdir.join("experiment.toml");
     let thickness = cfg.thickness_m.or(info.thickness_m).ok_or_else(|| {
         Error::format(

@@ -24,10 +24,9 @@ use serde::Serialize;
 
 use super::status;
 use super::track::extrapolate;
-use super::{cube, median, write_json, ExperimentInfo, ProcessConfig, StageTime};
+use super::{cube, median, write_json, ProcessConfig, StageTime};
 use crate::correlation::{correlate_prepared, CorrelationConfig, Field, PreparedReference};
 use crate::io::bundle::{create_bundle, AttrValue, DataView};
-use crate::io::FrameStack;
 use crate::kinematics::{velocities, DisplacementSeries, PointVelocityStatus, VelocityConfig};
 use crate::skipped::Skipped;
 use crate::{Error, Result};
@@ -109,7 +108,7 @@ pub fn process_2d(
 ) -> Result<PlanarSummary> {
     cfg.validate()?;
     let start = Instant::now();
-    let info = ExperimentInfo::load(expdir)?;
+    let info = super::experiment::load_info(expdir, cfg.cam_suffix.as_ref())?;
     let epath = expdir.join("experiment.toml");
     if cfg.macro_only {
         return Err(Error::format(
@@ -125,8 +124,8 @@ pub fn process_2d(
              specimen in m/px (a scale in mm/px × 1e-3)",
         )
     })?;
-    let cam0 = expdir.join("frames").join("cam0");
-    let stack = FrameStack::open(&cam0)?;
+    let stack = crate::io::camera_stack(&expdir.join("frames"), 0, info.cam_suffix.as_ref())?;
+    let cam0 = stack.location();
     super::experiment::check_numbering(&stack)?;
     if let Some(n) = info.frame_count {
         if n != stack.len() {

@@ -101,7 +101,8 @@ enum Command {
         #[arg(long)]
         json: bool,
     },
-    /// Calibrate one or two cameras from dot-grid images (DIR/cam0/*.tif, DIR/cam1/*.tif).
+    /// Calibrate one or two cameras from dot-grid images (DIR/cam0/, DIR/cam1/, or one folder
+    /// with camera suffixes).
     Calibrate(CalibrateArgs),
     /// Run the 2-D shock solver on a scene file (plate impact) and write the free-surface
     /// record, snapshots and a summary.
@@ -202,7 +203,8 @@ struct ReportArgs {
 
 #[derive(clap::Args)]
 struct CalibrateArgs {
-    /// Folder holding cam0/*.tif (and cam1/*.tif), paired by sorted file name.
+    /// Folder holding cam0/ (and cam1/) image files, paired by sorted file name, or both
+    /// cameras' files with a camera suffix (NAME_0.tif, NAME_1.tif; see --cam-suffix).
     dir: PathBuf,
     /// Target definition (TOML), e.g. calib/targets/grid-9x9-2mm.toml.
     #[arg(long)]
@@ -319,9 +321,9 @@ fn calibrate(a: CalibrateArgs, quiet: bool) -> anyhow::Result<()> {
 
 #[derive(clap::Args)]
 struct CorrelateArgs {
-    /// Reference frame (TIFF).
+    /// Reference frame (TIFF, JPEG, PNG or BMP).
     reference: PathBuf,
-    /// Deformed frame (TIFF), same size.
+    /// Deformed frame (TIFF, JPEG, PNG or BMP), same size.
     deformed: PathBuf,
     /// Subset side, px (odd).
     #[arg(long, default_value_t = 21)]

@@ -1,19 +1,26 @@
-//! Data input and output: frame stacks (TIFF), tables (CSV) and results bundles
-//! (a folder of `.npy` arrays with a JSON manifest; one `.h5` file behind the `hdf5` feature).
+//! Data input and output: frame stacks (TIFF, JPEG, PNG, BMP), tables (CSV) and results
+//! bundles (a folder of `.npy` arrays with a JSON manifest; one `.h5` file behind the `hdf5`
+//! feature).
 //!
-//! # Frame stacks ([`tiff`])
+//! # Frame stacks ([`stack`], [`tiff`], [`image`], [`layout`])
 //!
-//! A camera's image sequence is a folder of single-page TIFF files (`.tif`/`.tiff`, in natural
-//! file-name order: `img_2.tif` before `img_10.tif`) or one multi-page TIFF (pages in file
-//! order). [`FrameStack::open`] takes either, checks every header (grayscale, same size, same
-//! bit depth) and decodes nothing; [`FrameStack::frame`] decodes one frame, [`FrameStack::iter`]
-//! streams them one at a time. [`read_frame`] reads a single file.
+//! A camera's image sequence is a folder of image files (TIFF, JPEG, PNG or BMP, one kind per
+//! folder, in natural file-name order: `img_2.tif` before `img_10.tif`) or one multi-page
+//! TIFF (pages in file order). [`FrameStack::open`] takes either, checks every header (same
+//! size, same bit depth) and decodes nothing; [`FrameStack::frame`] decodes one frame,
+//! [`FrameStack::iter`] streams them one at a time. [`read_frame`] reads a single file.
 //!
-//! Frames are 8- or 16-bit unsigned grayscale, decoded to `f32` grey levels `0 … 2^b − 1`
-//! ([`Frame`]); the true depth `b` of 10-, 12- (or 14-) bit data in 16-bit samples comes from the
-//! TIFF tag `MaxSampleValue` (281) `= 2^b − 1`, falling back to `BitsPerSample`.
-//! [`write_frame_tiff`], [`write_multipage_tiff`] and the streaming [`TiffStackWriter`] write
-//! 8-bit samples for `bit_depth ≤ 8`, else 16-bit, always with `MaxSampleValue`.
+//! Frames are decoded to `f32` grey levels `0 … 2^b − 1` ([`Frame`]): 8- or 16-bit grey as
+//! it is, palette TIFFs through their colour map, colour by its BT.601 luminance (with a
+//! note on stderr, [`set_notes`]); the true depth `b` of 10-, 12- (or 14-) bit data in 16-bit
+//! samples comes from the TIFF tag `MaxSampleValue` (281) `= 2^b − 1`, falling back to
+//! `BitsPerSample`. [`write_frame_tiff`], [`write_multipage_tiff`] and the streaming
+//! [`TiffStackWriter`] write 8-bit grey samples for `bit_depth ≤ 8`, else 16-bit, always with
+//! `MaxSampleValue`.
+//!
+//! Both cameras' stacks come from [`camera_stacks`]: `DIR/cam0/` + `DIR/cam1/`, or one folder
+//! whose file names end in a camera suffix (`Cal-0001_0.tif`, `Cal-0001_1.tif`; given or
+//! detected, see [`layout`]).
 //!
 //! # Results bundles ([`bundle`])
 //!
@@ -48,8 +55,8 @@
 //!
 //! # Errors
 //!
-//! Every failure names the file (and page) and says what is wrong: missing path, no TIFF in a
-//! folder, undecodable file, colour image, mixed sizes ([`Error::FrameSizeMismatch`](crate::Error::FrameSizeMismatch)),
+//! Every failure names the file (and page) and says what is wrong: missing path, no image in
+//! a folder, undecodable file, what an unreadable file holds, mixed sizes ([`Error::FrameSizeMismatch`](crate::Error::FrameSizeMismatch)),
 //! mixed bit depths, bad dataset names, an unfinished bundle, `h5` asked for without the feature.
 
 pub mod bundle;

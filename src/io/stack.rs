@@ -59,7 +59,9 @@ pub(crate) enum Conversion {
 impl Conversion {
     fn describe(self) -> &'static str {
         match self {
-            Conversion::Rgb => "RGB colour converted to grey by its luminance",
+            Conversion::Rgb => {
+                "RGB images converted to grey by their luminance (a pixel with R = G = B keeps its level)"
+            }
             Conversion::Rgba => "RGBA colour converted to grey by its luminance (alpha ignored)",
             Conversion::ColourPalette => {
                 "palette images with a colour map converted to grey by each entry's luminance"

@@ -202,9 +202,10 @@ pub fn load_info(dir: &Path, overrides: Option<&[String; 2]>) -> Result<Experime
 pub const TEMPLATE: &str = r#"# experiment.toml: timing of the frames and the sample, read by `shockdic process`.
 # Every value is SI (s, m, kg/m^3, m/s). Uncomment a line to use it: a line left commented
 # keeps the default named in its comment. Unknown keys are refused.
-# The frames go to frames/cam0/ and frames/cam1/ beside this file: one grey 8- or 16-bit
-# TIFF per frame (natural name order, no gaps in the numbering) or one multi-page TIFF each;
-# frame 0 of cam0 is the undeformed reference.
+# The frames go to frames/cam0/ and frames/cam1/ beside this file: one image per frame
+# (8/16-bit grey TIFF, or JPEG/PNG/BMP; colour is read as its luminance; natural name order,
+# no gaps in the numbering) or one multi-page TIFF each; or both cameras in frames/ with a
+# camera suffix (cam_suffix below). Frame 0 of cam0 is the undeformed reference.
 
 # REQUIRED. Time between frames, s (> 0). HPV-X2 at 10 Mfps: 100e-9. Typical 1e-9 ... 1e-3.
 # frame_interval_s = 100e-9

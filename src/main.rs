@@ -227,6 +227,10 @@ struct CalibrateArgs {
     /// Initial focal length in pixels (0: estimate from the views).
     #[arg(long, default_value_t = 0.0)]
     focal_guess_px: f64,
+    /// Write a PNG per view and camera into DIR: detected dots, their indices, residuals
+    /// drawn ×100, or why the view was refused.
+    #[arg(long, value_name = "DIR")]
+    debug_images: Option<PathBuf>,
 }
 
 fn calibrate(a: CalibrateArgs, quiet: bool) -> anyhow::Result<()> {
@@ -264,6 +268,7 @@ fn calibrate(a: CalibrateArgs, quiet: bool) -> anyhow::Result<()> {
     cfg.bundle.free_skew = a.free_skew;
     cfg.bundle.fix_principal_point = a.fix_principal_point;
     cfg.bundle.focal_guess_px = a.focal_guess_px;
+    cfg.debug_images = a.debug_images.clone();
     cfg.show_progress = !quiet;
     let t0 = std::time::Instant::now();
     let out = calibrate_dir(&a.dir, &target, &cfg)
@@ -301,6 +306,14 @@ fn calibrate(a: CalibrateArgs, quiet: bool) -> anyhow::Result<()> {
             t0.elapsed().as_secs_f64(),
             a.output.display()
         );
+        if let Some(sc) = &out.spacing_check {
+            eprintln!(
+                "calibrate: spacing check: neighbour distances {:+.4} % mean, {:.4} % RMS over {} pairs",
+                100.0 * sc.mean_rel_error,
+                100.0 * sc.rms_rel_error,
+                sc.pairs
+            );
+        }
     }
     Ok(())
 }

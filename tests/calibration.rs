@@ -369,6 +369,7 @@ fn large_dots_are_found() {
         dark_dots: true,
         marker_diameter: None,
         markers: vec![],
+        ..Default::default()
     };
     let cam = Camera::pinhole(1600.0, 1600.0, 460, 360);
     let pose = Pose::from_rvec(

@@ -223,7 +223,8 @@ fn project_raw(cam: &Camera, x: &Vector3<f64>) -> Vector2<f64> {
     cam.normalized_to_pixel(cam.distort(Vector2::new(x.x / z, x.y / z)))
 }
 
-/// Observations: `obs[view][camera][dot]` pixels (full grid, row-major).
+/// Observations: `obs[view][camera][dot]` pixels (full grid, row-major); a dot not seen in
+/// that view and camera is NaN (it adds no residual).
 pub type Observations = Vec<Vec<Vec<Vector2<f64>>>>;
 
 struct Problem<'a> {
@@ -239,6 +240,11 @@ struct Problem<'a> {
 impl Problem<'_> {
     fn nres(&self) -> usize {
         2 * self.pts.len() * self.obs.len() * self.template.cameras.len()
+    }
+
+    fn seen(&self, v: usize, c: usize, d: usize) -> bool {
+        let o = self.obs[v][c][d];
+        o.x.is_finite() && o.y.is_finite()
     }
 
     fn current_full(&self, theta: &DVector<f64>) -> Vec<f64> {
@@ -261,6 +267,10 @@ impl Problem<'_> {
                     st.stereo.unwrap_or_default().compose(pose)
                 };
                 for (d, x) in self.pts.iter().enumerate() {
+                    if !self.seen(v, c, d) {
+                        k += 2;
+                        continue;
+                    }
                     let uv = project_raw(cam, &p.apply(x));
                     let e = uv - self.obs[v][c][d];
                     r[k] = e.x;
@@ -348,7 +358,11 @@ impl Problem<'_> {
                         .map(|(k, a, b, h)| (*k, a.compose(pose), b.compose(pose), *h))
                         .collect()
                 };
-                for x in self.pts {
+                for (d, x) in self.pts.iter().enumerate() {
+                    if !self.seen(v, c, d) {
+                        row += 2;
+                        continue;
+                    }
                     let xc = full_pose.apply(x);
                     for (k, ca, cb, h) in &cam_pert[c] {
                         let d = (project_raw(ca, &xc) - project_raw(cb, &xc)) / *h;
@@ -444,7 +458,12 @@ pub fn adjust(
         }
     }
     free.extend(nc * CAMERA_PARAMS..full.len());
-    let nres = 2 * pts.len() * nv * nc;
+    let nres = 2 * obs
+        .iter()
+        .flatten()
+        .flatten()
+        .filter(|o| o.x.is_finite() && o.y.is_finite())
+        .count();
     if nres <= free.len() {
         return Err(Error::invalid(
             "bundle",
@@ -502,11 +521,15 @@ pub fn adjust(
     let rms_px = (ssr / (nres as f64 / 2.0)).sqrt();
     let mut residuals_px = vec![vec![vec![Vector2::zeros(); pts.len()]; nc]; nv];
     let mut k = 0;
-    for rv in residuals_px.iter_mut() {
-        for rc in rv.iter_mut() {
-            for d in rc.iter_mut() {
-                // detected − projected
-                *d = -Vector2::new(r[k], r[k + 1]);
+    for (v, rv) in residuals_px.iter_mut().enumerate() {
+        for (c, rc) in rv.iter_mut().enumerate() {
+            for (d, e) in rc.iter_mut().enumerate() {
+                // detected − projected (NaN where not seen)
+                *e = if prob.seen(v, c, d) {
+                    -Vector2::new(r[k], r[k + 1])
+                } else {
+                    Vector2::new(f64::NAN, f64::NAN)
+                };
                 k += 2;
             }
         }
@@ -577,7 +600,14 @@ pub fn initial_camera(
     let hs: Vec<Matrix3<f64>> = views
         .iter()
         .map(|v| {
-            homography(&plane, v)
+            // Only the dots seen in this view (NaN marks the others).
+            let (src, dst): (Vec<Vector2<f64>>, Vec<Vector2<f64>>) = plane
+                .iter()
+                .zip(v.iter())
+                .filter(|(_, q)| q.x.is_finite() && q.y.is_finite())
+                .map(|(p, q)| (*p, *q))
+                .unzip();
+            homography(&src, &dst)
                 .ok_or_else(|| Error::invalid("calibration", "degenerate view: no homography"))
         })
         .collect::<Result<_>>()?;

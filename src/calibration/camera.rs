@@ -344,6 +344,10 @@ pub struct ViewReport {
     /// Reprojection residual (detected − projected, pixels) of every dot, per camera,
     /// in row-major grid order: `residuals_px[camera][row * cols + col] = [du, dv]`.
     pub residuals_px: Vec<Vec<[f64; 2]>>,
+    /// Hollow-marker targets: per camera, the `(i, j)` index of each dot listed in
+    /// `residuals_px[camera]` (only the dots seen in that image; absent for the filled form).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub dots: Vec<Vec<[i64; 2]>>,
     /// Target pose in cam0: rotation vector (axis × angle), radians.
     pub rvec_rad: [f64; 3],
     /// Target pose in cam0: translation, metres.
@@ -394,6 +398,18 @@ pub struct ParameterStd {
     pub stereo: Option<StereoStd>,
 }
 
+/// `spacing_check` of `calib.json`: relative errors `d / spacing − 1` (dimensionless) of the
+/// distances `d` between triangulated 4-neighbour dots.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct SpacingCheck {
+    /// Mean relative error (dimensionless).
+    pub mean_rel_error: f64,
+    /// RMS relative error (dimensionless).
+    pub rms_rel_error: f64,
+    /// Number of neighbour pairs compared.
+    pub pairs: usize,
+}
+
 /// The contents of `calib.json`: what `shockdic calibrate` writes and triangulation reads.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CalibrationFile {
@@ -404,6 +420,13 @@ pub struct CalibrationFile {
     pub stereo: Option<StereoExtrinsics>,
     /// Overall RMS reprojection error, pixels (all cameras, all views).
     pub rms_px: f64,
+    /// RMS reprojection error per camera over all views, pixels.
+    #[serde(default)]
+    pub camera_rms_px: Vec<f64>,
+    /// Reconstruction check of a stereo calibration: the dots of every view triangulated
+    /// with the result, their 4-neighbour distances against the target's spacing.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub spacing_check: Option<SpacingCheck>,
     /// Per-view results, in the order of the sorted file names.
     pub views: Vec<ViewReport>,
     /// Standard deviations of the parameters.

@@ -103,6 +103,36 @@ pub struct GridDetection {
 
 /// Find all dot-like blobs with sub-pixel centres.
 pub fn detect_dots(frame: &Frame, dark_dots: bool, cfg: &DetectConfig) -> Result<Vec<Dot>> {
+    Ok(detect_blobs(frame, dark_dots, cfg, false)?
+        .into_iter()
+        .map(|b| b.dot)
+        .collect())
+}
+
+/// One blob of [`detect_blobs`]: a dot, and whether it has a hole (a hollow marker).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Blob {
+    /// Centre and area (hole included).
+    pub dot: Dot,
+    /// The thresholded blob encloses a hole of at least [`MIN_HOLE_FRACTION`] of its area.
+    pub hollow: bool,
+}
+
+/// A blob counts as hollow (a ring marker) when its enclosed hole holds at least this
+/// fraction of its filled area: a (⅓-diameter) donut hole is 11 %, while noise or JPEG
+/// blocking leaves at most a pixel or two inside a solid dot.
+pub const MIN_HOLE_FRACTION: f64 = 0.04;
+
+/// Find dot-like blobs (filled or ring-shaped) with sub-pixel centres. A ring's centre is
+/// that of the disc it bounds (its hole counts as dot). With `strict_edges`, a blob whose
+/// centroid window reaches past the image edge is dropped too (a dot cut by the edge would
+/// have a biased centroid); always, a blob touching the edge is dropped.
+pub fn detect_blobs(
+    frame: &Frame,
+    dark_dots: bool,
+    cfg: &DetectConfig,
+    strict_edges: bool,
+) -> Result<Vec<Blob>> {
     cfg.validate()?;
     let (w, h) = (frame.width, frame.height);
     if w < 8 || h < 8 || frame.data.len() != w * h {
@@ -155,9 +185,10 @@ pub fn detect_dots(frame: &Frame, dark_dots: bool, cfg: &DetectConfig) -> Result
             mask[y * w + x] = img[y * w + x] < m - (cfg.k_std * sd).max(floor);
         }
     }
-    // Connected components, 8-connected, with moments.
+    // Connected components, 8-connected, with moments (holes filled).
     let mut seen = vec![false; w * h];
     let mut stack = Vec::new();
+    let mut members = Vec::new();
     let mut blobs = Vec::new();
     for start in 0..w * h {
         if !mask[start] || seen[start] {
@@ -165,17 +196,11 @@ pub fn detect_dots(frame: &Frame, dark_dots: bool, cfg: &DetectConfig) -> Result
         }
         seen[start] = true;
         stack.push(start);
-        let (mut n, mut sx, mut sy, mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        members.clear();
         let (mut xmin, mut xmax, mut ymin, mut ymax) = (w, 0, h, 0);
         while let Some(p) = stack.pop() {
             let (x, y) = (p % w, p / w);
-            let (xf, yf) = (x as f64, y as f64);
-            n += 1.0;
-            sx += xf;
-            sy += yf;
-            sxx += xf * xf;
-            syy += yf * yf;
-            sxy += xf * yf;
+            members.push(p);
             xmin = xmin.min(x);
             xmax = xmax.max(x);
             ymin = ymin.min(y);
@@ -194,7 +219,7 @@ pub fn detect_dots(frame: &Frame, dark_dots: bool, cfg: &DetectConfig) -> Result
                 }
             }
         }
-        if (n as usize) < cfg.min_area_px
+        if members.len() < cfg.min_area_px
             || xmin == 0
             || ymin == 0
             || xmax + 1 >= w
@@ -202,6 +227,53 @@ pub fn detect_dots(frame: &Frame, dark_dots: bool, cfg: &DetectConfig) -> Result
         {
             continue;
         }
+        // Holes: pixels of the bounding box not reachable from its border without
+        // crossing the blob (4-connected background, the dual of the 8-connected blob).
+        let (bw, bh) = (xmax - xmin + 3, ymax - ymin + 3);
+        let mut local = vec![0u8; bw * bh]; // 1 = blob, 2 = outside
+        for &p in &members {
+            local[(p / w - ymin + 1) * bw + (p % w - xmin + 1)] = 1;
+        }
+        let mut st = vec![0usize];
+        local[0] = 2;
+        while let Some(q) = st.pop() {
+            let (x, y) = (q % bw, q / bw);
+            let mut visit = |nq: usize, st: &mut Vec<usize>| {
+                if local[nq] == 0 {
+                    local[nq] = 2;
+                    st.push(nq);
+                }
+            };
+            if x > 0 {
+                visit(q - 1, &mut st);
+            }
+            if x + 1 < bw {
+                visit(q + 1, &mut st);
+            }
+            if y > 0 {
+                visit(q - bw, &mut st);
+            }
+            if y + 1 < bh {
+                visit(q + bw, &mut st);
+            }
+        }
+        let mut hole = Vec::new();
+        for (q, &l) in local.iter().enumerate() {
+            if l == 0 {
+                hole.push((q / bw + ymin - 1) * w + (q % bw + xmin - 1));
+            }
+        }
+        let (mut n, mut sx, mut sy, mut sxx, mut syy, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        for &p in members.iter().chain(&hole) {
+            let (xf, yf) = ((p % w) as f64, (p / w) as f64);
+            n += 1.0;
+            sx += xf;
+            sy += yf;
+            sxx += xf * xf;
+            syy += yf * yf;
+            sxy += xf * yf;
+        }
+        let hollow = hole.len() >= 3 && hole.len() as f64 >= MIN_HOLE_FRACTION * n;
         let (mx, my) = (sx / n, sy / n);
         // Second moments of a pixel grid include the pixel's own 1/12 variance.
         let cxx = sxx / n - mx * mx + 1.0 / 12.0;
@@ -223,6 +295,7 @@ pub fn detect_dots(frame: &Frame, dark_dots: bool, cfg: &DetectConfig) -> Result
             n,
             Vector2::new(mx, my),
             Matrix3::new(cxx, cxy, 0.0, cxy, cyy, 0.0, 0.0, 0.0, 1.0),
+            if hollow { hole } else { Vec::new() },
         ));
     }
     if blobs.is_empty() {
@@ -232,14 +305,17 @@ pub fn detect_dots(frame: &Frame, dark_dots: bool, cfg: &DetectConfig) -> Result
     areas.sort_by(f64::total_cmp);
     let med = areas[areas.len() / 2];
     let mut dots = Vec::new();
-    for (n, c, cov) in blobs {
+    for (n, c, cov, hole) in blobs {
         if n < 0.3 * med || n > 4.0 * med {
             continue;
         }
-        if let Some(centre) = weighted_centroid(&img, w, h, c, &cov) {
-            dots.push(Dot {
-                centre_px: centre,
-                area_px: n,
+        if let Some(centre) = weighted_centroid(&img, w, h, c, &cov, &hole, strict_edges) {
+            dots.push(Blob {
+                dot: Dot {
+                    centre_px: centre,
+                    area_px: n,
+                },
+                hollow: !hole.is_empty(),
             });
         }
     }
@@ -253,6 +329,8 @@ fn weighted_centroid(
     h: usize,
     c: Vector2<f64>,
     cov: &Matrix3<f64>,
+    hole: &[usize],
+    strict_edges: bool,
 ) -> Option<Vector2<f64>> {
     let (cxx, cxy, cyy) = (cov[(0, 0)], cov[(0, 1)], cov[(1, 1)]);
     let det = cxx * cyy - cxy * cxy;
@@ -265,6 +343,17 @@ fn weighted_centroid(
     // Weights within this many background-noise sigmas of 0 or 1 are clipped.
     const NOISE_FLOOR_SIGMAS: f64 = 3.0;
     let ext = RING_OUT / 2.0 * 2.0 * (cxx.max(cyy)).sqrt() + 2.0;
+    if strict_edges {
+        let reach = REACH * (cxx.max(cyy)).sqrt() + 1.0;
+        if c.x - reach < 0.0
+            || c.y - reach < 0.0
+            || c.x + reach > (w - 1) as f64
+            || c.y + reach > (h - 1) as f64
+        {
+            return None;
+        }
+    }
+    let in_hole = |x: usize, y: usize| hole.binary_search(&(y * w + x)).is_ok();
     let x0 = (c.x - ext).floor().max(0.0) as usize;
     let x1 = ((c.x + ext).ceil() as usize).min(w - 1);
     let y0 = (c.y - ext).floor().max(0.0) as usize;
@@ -285,7 +374,7 @@ fn weighted_centroid(
                 let a = Vector3::new(1.0, x as f64 - c.x, y as f64 - c.y);
                 ata += a * a.transpose();
                 atb += a * v;
-            } else if d < INNER {
+            } else if d < INNER && !in_hole(x, y) {
                 dsum += v;
                 dn += 1.0;
             }
@@ -323,7 +412,12 @@ fn weighted_centroid(
             }
             let floor = (NOISE_FLOOR_SIGMAS * noise / (b - dot)).min(0.3);
             let frac = (b - img[y * w + x]) / (b - dot);
-            let wgt = ((frac - floor) / (1.0 - 2.0 * floor)).clamp(0.0, 1.0);
+            // A ring's hole counts as dot: the centre is that of the disc it bounds.
+            let wgt = if in_hole(x, y) {
+                1.0
+            } else {
+                ((frac - floor) / (1.0 - 2.0 * floor)).clamp(0.0, 1.0)
+            };
             sw += wgt;
             swx += wgt * dx;
             swy += wgt * dy;
@@ -511,6 +605,232 @@ pub fn order_grid(dots: &[Dot], target: &Target, cfg: &DetectConfig) -> Result<G
         centres_px: centres,
         mirrored: ucol.perp(&urow) < 0.0,
     })
+}
+
+/// Dots of a hollow-marker target numbered in one image (see [`detect_hollow`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct HollowGrid {
+    /// `(i, j)` index of each numbered dot, counted from the origin marker.
+    pub indices: Vec<[i64; 2]>,
+    /// Centre of each numbered dot, pixels (same order as `indices`).
+    pub centres_px: Vec<Vector2<f64>>,
+    /// Whether the image shows the grid mirrored (negative handedness).
+    pub mirrored: bool,
+}
+
+/// What [`detect_hollow`] saw in one image, kept for debug images: every blob, and the
+/// numbering or why there is none.
+#[derive(Debug, Clone, PartialEq)]
+pub struct HollowDetection {
+    /// Every blob accepted as a dot (whole, not touching the image edge).
+    pub blobs: Vec<Blob>,
+    /// The numbered grid, or why the view is refused.
+    pub grid: std::result::Result<HollowGrid, String>,
+}
+
+/// Detect and number the dots of a hollow-marker target (the grid may run off every edge).
+///
+/// The three ring blobs are the markers. Indices spread from a marker to its 4-neighbours
+/// and on: each neighbour's position is predicted by an affine map fitted to the dots
+/// already numbered within two pitches (so perspective and distortion, which vary slowly
+/// across the grid, are followed), and the nearest blob within `max_node_offset` pitches of
+/// the prediction takes the index. The lattice indices of the three markers then tell the
+/// origin (the L's corner) and which lattice axis is +x (`x_marker_offset` pitches away) and
+/// which +y, with their signs.
+pub fn detect_hollow(
+    frame: &Frame,
+    target: &Target,
+    cfg: &DetectConfig,
+) -> Result<HollowDetection> {
+    let blobs = detect_blobs(frame, target.dark_dots, cfg, true)?;
+    let grid = number_hollow(&blobs, target, cfg);
+    Ok(HollowDetection { blobs, grid })
+}
+
+/// Number blobs on a hollow-marker target (see [`detect_hollow`]).
+pub fn number_hollow(
+    blobs: &[Blob],
+    target: &Target,
+    cfg: &DetectConfig,
+) -> std::result::Result<HollowGrid, String> {
+    let markers: Vec<usize> = (0..blobs.len()).filter(|&i| blobs[i].hollow).collect();
+    if markers.len() != 3 {
+        return Err(format!(
+            "found {} hollow marker(s) among {} dots, need the 3 that fix the origin and axes \
+             (is the whole L of markers in view?)",
+            markers.len(),
+            blobs.len()
+        ));
+    }
+    let pts: Vec<Vector2<f64>> = blobs.iter().map(|b| b.dot.centre_px).collect();
+    let lattice = propagate(&pts, markers[0], cfg.max_node_offset)?;
+    let lat = |k: usize| {
+        lattice[k]
+            .ok_or_else(|| "a hollow marker is not connected to the grid of the others".to_string())
+    };
+    let ml = [lat(markers[0])?, lat(markers[1])?, lat(markers[2])?];
+    let (xo, yo) = target.marker_offsets();
+    // The origin: its offsets to the other two lie on the two lattice axes, with lengths
+    // x_marker_offset and y_marker_offset.
+    let mut found = None;
+    for o in 0..3 {
+        for (a, b) in [((o + 1) % 3, (o + 2) % 3), ((o + 2) % 3, (o + 1) % 3)] {
+            let da = [ml[a][0] - ml[o][0], ml[a][1] - ml[o][1]];
+            let db = [ml[b][0] - ml[o][0], ml[b][1] - ml[o][1]];
+            // a is the +x marker, b the +y marker; axis 0 or 1 of the lattice.
+            for ax in 0..2 {
+                let ay = 1 - ax;
+                if da[ay] == 0 && da[ax].abs() == xo && db[ax] == 0 && db[ay].abs() == yo {
+                    found = Some((o, ax, da[ax].signum(), db[ay].signum()));
+                }
+            }
+        }
+    }
+    let Some((o, ax, sx, sy)) = found else {
+        return Err(format!(
+            "the 3 hollow markers sit at lattice offsets {:?} from one another, not in an L of \
+             {xo} × {yo} pitches (x_marker_offset × y_marker_offset)",
+            [
+                [ml[1][0] - ml[0][0], ml[1][1] - ml[0][1]],
+                [ml[2][0] - ml[0][0], ml[2][1] - ml[0][1]]
+            ]
+        ));
+    };
+    let origin = ml[o];
+    let mut indices = Vec::new();
+    let mut centres = Vec::new();
+    for (k, l) in lattice.iter().enumerate() {
+        if let Some(l) = l {
+            let d = [l[0] - origin[0], l[1] - origin[1]];
+            indices.push([d[ax] * sx, d[1 - ax] * sy]);
+            centres.push(pts[k]);
+        }
+    }
+    // Handedness from the local steps at the origin.
+    let at = |ij: [i64; 2]| indices.iter().position(|&q| q == ij).map(|k| centres[k]);
+    let p0 = centres[indices.iter().position(|&q| q == [0, 0]).unwrap_or(0)];
+    let mirrored = match (at([xo, 0]), at([0, yo])) {
+        (Some(px), Some(py)) => (px - p0).perp(&(py - p0)) < 0.0,
+        _ => false,
+    };
+    Ok(HollowGrid {
+        indices,
+        centres_px: centres,
+        mirrored,
+    })
+}
+
+/// Lattice indices of the points connected to `seed` (see [`detect_hollow`]); `None` for
+/// points not reached.
+fn propagate(
+    pts: &[Vector2<f64>],
+    seed: usize,
+    tol: f64,
+) -> std::result::Result<Vec<Option<[i64; 2]>>, String> {
+    use std::collections::{HashMap, VecDeque};
+    let n = pts.len();
+    if n < 5 {
+        return Err(format!("only {n} dots found"));
+    }
+    // Initial lattice steps: the seed's nearest neighbour, and the nearest one roughly
+    // perpendicular to it.
+    let mut near: Vec<(f64, usize)> = (0..n)
+        .filter(|&k| k != seed)
+        .map(|k| ((pts[k] - pts[seed]).norm(), k))
+        .collect();
+    near.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let u = pts[near[0].1] - pts[seed];
+    let v = near
+        .iter()
+        .skip(1)
+        .take(8)
+        .map(|&(d, k)| (d, pts[k] - pts[seed]))
+        .find(|(d, q)| {
+            let c = (u.dot(q) / (u.norm() * d)).abs();
+            c < 0.5 && *d < 2.0 * u.norm()
+        })
+        .map(|(_, q)| q)
+        .ok_or_else(|| "no lattice of dots around the first marker".to_string())?;
+    let mut lat: Vec<Option<[i64; 2]>> = vec![None; n];
+    let mut node: HashMap<[i64; 2], usize> = HashMap::new();
+    lat[seed] = Some([0, 0]);
+    node.insert([0, 0], seed);
+    let mut queue = VecDeque::from([seed]);
+    while let Some(k) = queue.pop_front() {
+        let Some(l) = lat[k] else { continue };
+        // Local affine map lattice → image from numbered nodes within two pitches.
+        let mut near_nodes = Vec::new();
+        for da in -2..=2i64 {
+            for db in -2..=2i64 {
+                if let Some(&q) = node.get(&[l[0] + da, l[1] + db]) {
+                    near_nodes.push((da as f64, db as f64, pts[q]));
+                }
+            }
+        }
+        let affine = local_affine(&near_nodes);
+        for step in [[1i64, 0], [-1, 0], [0, 1], [0, -1]] {
+            let t = [l[0] + step[0], l[1] + step[1]];
+            if node.contains_key(&t) {
+                continue;
+            }
+            let (pred, pitch) = match &affine {
+                Some((a, ex, ey)) => (
+                    a + ex * step[0] as f64 + ey * step[1] as f64,
+                    if step[0] != 0 { ex.norm() } else { ey.norm() },
+                ),
+                None => {
+                    let d = u * step[0] as f64 + v * step[1] as f64;
+                    (pts[k] + d, d.norm())
+                }
+            };
+            let mut best: Option<(f64, usize)> = None;
+            for (q, p) in pts.iter().enumerate() {
+                let d = (p - pred).norm();
+                if best.is_none_or(|b| d < b.0) {
+                    best = Some((d, q));
+                }
+            }
+            if let Some((d, q)) = best {
+                if d < tol * pitch && lat[q].is_none() {
+                    lat[q] = Some(t);
+                    node.insert(t, q);
+                    queue.push_back(q);
+                }
+            }
+        }
+    }
+    Ok(lat)
+}
+
+/// Least-squares affine map from lattice offsets `(da, db)` to image points: the image of
+/// offset 0 and the two steps; `None` with fewer than 3 non-collinear nodes.
+#[allow(clippy::type_complexity)]
+fn local_affine(
+    nodes: &[(f64, f64, Vector2<f64>)],
+) -> Option<(Vector2<f64>, Vector2<f64>, Vector2<f64>)> {
+    if nodes.len() < 3 {
+        return None;
+    }
+    let mut ata = Matrix3::<f64>::zeros();
+    let mut atx = Vector3::<f64>::zeros();
+    let mut aty = Vector3::<f64>::zeros();
+    for &(a, b, p) in nodes {
+        let r = Vector3::new(1.0, a, b);
+        ata += r * r.transpose();
+        atx += r * p.x;
+        aty += r * p.y;
+    }
+    if ata.determinant().abs() < 1e-9 {
+        return None;
+    }
+    let inv = ata.try_inverse()?;
+    let cx = inv * atx;
+    let cy = inv * aty;
+    Some((
+        Vector2::new(cx.x, cy.x),
+        Vector2::new(cx.y, cy.y),
+        Vector2::new(cx.z, cy.z),
+    ))
 }
 
 /// Remove blobs that are not part of a regular arrangement: a grid dot's second-nearest
@@ -708,6 +1028,7 @@ mod tests {
             } else {
                 vec![]
             },
+            ..Default::default()
         }
     }
 

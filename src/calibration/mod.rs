@@ -14,6 +14,7 @@
 
 pub mod bundle;
 pub mod camera;
+mod debug;
 pub mod detect;
 pub mod stereo;
 pub mod target;
@@ -66,6 +67,11 @@ pub struct CalibrationConfig {
     /// determined — its value within 3 σ of zero in every camera — fix the least determined
     /// one at 0 and adjust again. The terms fixed, and why, go to `notes`.
     pub auto_distortion: bool,
+    /// Write a PNG per view and camera into this folder: detected dots, their indices, the
+    /// residuals ×100, or why the view was refused (`--debug-images DIR`).
+    pub debug_images: Option<PathBuf>,
+    /// Hollow-marker targets: fewest numbered dots per image for a view to be used.
+    pub min_view_dots: usize,
 }
 
 impl Default for CalibrationConfig {
@@ -84,6 +90,8 @@ impl Default for CalibrationConfig {
             max_distortion_std_px: 0.1,
             show_progress: false,
             auto_distortion: false,
+            debug_images: None,
+            min_view_dots: 12,
         }
     }
 }
@@ -186,9 +194,185 @@ pub fn calibrate(
         sizes.push(size.ok_or_else(|| Error::invalid("calibration", "no views"))?);
     }
     let pb = progress_bar(cfg.show_progress, views.len() as u64, "detecting dots");
+    if target.is_hollow() {
+        use rayon::prelude::*;
+        let det: Vec<Vec<detect::HollowDetection>> = views
+            .par_iter()
+            .inspect(|_| pb.inc(1))
+            .map(|v| {
+                v.frames
+                    .iter()
+                    .take(cfg.cameras)
+                    .map(|f| detect::detect_hollow(f, target, &cfg.detect))
+                    .collect::<Result<Vec<_>>>()
+            })
+            .collect::<Result<_>>()?;
+        pb.finish_and_clear();
+        let (model, pts) = hollow_points(views, &det, target);
+        let result = calibrate_model(&pts, &sizes, &model, cfg);
+        if let Some(dir) = &cfg.debug_images {
+            let overlays: Vec<Vec<debug::Overlay>> = det
+                .iter()
+                .map(|vd| {
+                    vd.iter()
+                        .map(|d| debug::Overlay {
+                            blobs: d
+                                .blobs
+                                .iter()
+                                .map(|b| (b.dot.centre_px, b.hollow))
+                                .collect(),
+                            numbered: match &d.grid {
+                                Ok(g) => g
+                                    .indices
+                                    .iter()
+                                    .copied()
+                                    .zip(g.centres_px.iter().copied())
+                                    .collect(),
+                                Err(_) => Vec::new(),
+                            },
+                            refused: d.grid.as_ref().err().cloned(),
+                        })
+                        .collect()
+                })
+                .collect();
+            debug::write_all(dir, views, &overlays, result.as_ref().ok(), &model.labels)?;
+        }
+        return result;
+    }
     let pts = detect_views_with_progress(views, target, &cfg.detect, &pb);
     pb.finish_and_clear();
-    calibrate_points(&pts, &sizes, target, cfg)
+    let model = DotModel::from_target(target);
+    let result = calibrate_model(&pts, &sizes, &model, cfg);
+    if let Some(dir) = &cfg.debug_images {
+        let overlays: Vec<Vec<debug::Overlay>> = views
+            .iter()
+            .zip(&pts)
+            .map(|(v, vp)| {
+                v.frames
+                    .iter()
+                    .zip(&vp.points)
+                    .map(|(f, p)| debug::Overlay {
+                        blobs: detect::detect_dots(f, target.dark_dots, &cfg.detect)
+                            .unwrap_or_default()
+                            .iter()
+                            .map(|d| (d.centre_px, false))
+                            .collect(),
+                        numbered: match p {
+                            Ok(c) => model
+                                .labels
+                                .iter()
+                                .copied()
+                                .zip(c.iter().copied())
+                                .collect(),
+                            Err(_) => Vec::new(),
+                        },
+                        refused: p.as_ref().err().cloned(),
+                    })
+                    .collect()
+            })
+            .collect();
+        debug::write_all(dir, views, &overlays, result.as_ref().ok(), &model.labels)?;
+    }
+    result
+}
+
+/// The dots the adjustment works on: target-frame points, their diameters and `(i, j)`
+/// labels, on a rectangular block of the grid (row-major, `cols` wide).
+#[derive(Debug, Clone)]
+struct DotModel {
+    points: Vec<Vector3<f64>>,
+    diameters: Vec<f64>,
+    labels: Vec<[i64; 2]>,
+    cols: usize,
+    spacing: f64,
+    /// Hollow-marker form: views list only their seen dots, with labels.
+    partial: bool,
+}
+
+impl DotModel {
+    fn from_target(t: &Target) -> Self {
+        DotModel {
+            points: t.points(),
+            diameters: (0..t.len()).map(|d| t.diameter_of(d)).collect(),
+            labels: (0..t.len())
+                .map(|d| [(d % t.cols) as i64, (d / t.cols) as i64])
+                .collect(),
+            cols: t.cols,
+            spacing: t.spacing,
+            partial: false,
+        }
+    }
+
+    fn len(&self) -> usize {
+        self.points.len()
+    }
+}
+
+/// The block of the hollow-marker grid every numbered dot of every view falls in, and each
+/// view's centres on it (NaN for dots not seen); refused images carry their reason.
+fn hollow_points(
+    views: &[ViewImages],
+    det: &[Vec<detect::HollowDetection>],
+    target: &Target,
+) -> (DotModel, Vec<ViewPoints>) {
+    let (mut imin, mut imax, mut jmin, mut jmax) = (0i64, 0i64, 0i64, 0i64);
+    for g in det.iter().flatten().filter_map(|d| d.grid.as_ref().ok()) {
+        for ij in &g.indices {
+            imin = imin.min(ij[0]);
+            imax = imax.max(ij[0]);
+            jmin = jmin.min(ij[1]);
+            jmax = jmax.max(ij[1]);
+        }
+    }
+    let cols = (imax - imin + 1) as usize;
+    let rows = (jmax - jmin + 1) as usize;
+    let (xo, yo) = target.marker_offsets();
+    let (outer, _) = target.hollow_marker_diameters();
+    let mut model = DotModel {
+        points: Vec::with_capacity(rows * cols),
+        diameters: Vec::with_capacity(rows * cols),
+        labels: Vec::with_capacity(rows * cols),
+        cols,
+        spacing: target.spacing,
+        partial: true,
+    };
+    for r in 0..rows {
+        for c in 0..cols {
+            let ij = [imin + c as i64, jmin + r as i64];
+            model.points.push(Vector3::new(
+                ij[0] as f64 * target.spacing,
+                ij[1] as f64 * target.spacing,
+                0.0,
+            ));
+            let marker = ij == [0, 0] || ij == [xo, 0] || ij == [0, yo];
+            model
+                .diameters
+                .push(if marker { outer } else { target.dot_diameter });
+            model.labels.push(ij);
+        }
+    }
+    let pts = views
+        .iter()
+        .zip(det)
+        .map(|(v, vd)| ViewPoints {
+            name: v.name.clone(),
+            points: vd
+                .iter()
+                .map(|d| match &d.grid {
+                    Ok(g) => {
+                        let mut out = vec![Vector2::new(f64::NAN, f64::NAN); rows * cols];
+                        for (ij, p) in g.indices.iter().zip(&g.centres_px) {
+                            let k = (ij[1] - jmin) as usize * cols + (ij[0] - imin) as usize;
+                            out[k] = *p;
+                        }
+                        Ok(out)
+                    }
+                    Err(e) => Err(e.clone()),
+                })
+                .collect(),
+        })
+        .collect();
+    (model, pts)
 }
 
 /// Calibrate from detected dot centres; `sizes[camera] = (width, height)`.
@@ -196,6 +380,15 @@ pub fn calibrate_points(
     views: &[ViewPoints],
     sizes: &[(usize, usize)],
     target: &Target,
+    cfg: &CalibrationConfig,
+) -> Result<CalibrationFile> {
+    calibrate_model(views, sizes, &DotModel::from_target(target), cfg)
+}
+
+fn calibrate_model(
+    views: &[ViewPoints],
+    sizes: &[(usize, usize)],
+    model: &DotModel,
     cfg: &CalibrationConfig,
 ) -> Result<CalibrationFile> {
     cfg.validate()?;
@@ -213,12 +406,23 @@ pub fn calibrate_points(
         let mut per_cam = Vec::with_capacity(nc);
         let mut why = Vec::new();
         for c in 0..nc {
+            let seen = |p: &Vec<Vector2<f64>>| p.iter().filter(|q| q.x.is_finite()).count();
             match v.points.get(c) {
-                Some(Ok(p)) if p.len() == target.len() => per_cam.push(p.clone()),
+                Some(Ok(p))
+                    if p.len() == model.len()
+                        && (!model.partial || seen(p) >= cfg.min_view_dots) =>
+                {
+                    per_cam.push(p.clone())
+                }
+                Some(Ok(p)) if p.len() == model.len() => why.push(format!(
+                    "cam{c}: only {} dots numbered, need {}",
+                    seen(p),
+                    cfg.min_view_dots
+                )),
                 Some(Ok(p)) => why.push(format!(
                     "cam{c}: {} dots, expected {}",
                     p.len(),
-                    target.len()
+                    model.len()
                 )),
                 Some(Err(e)) => why.push(format!("cam{c}: {e}")),
                 None => why.push(format!("cam{c}: no image")),
@@ -248,13 +452,12 @@ pub fn calibrate_points(
         ));
     }
     if nc == 2 {
-        check_handedness(&names, &raw, target)?;
+        check_handedness(&names, &raw, model)?;
     }
-    let tpts = target.points();
     let stages = nc as u64 + 1 + cfg.bias_iterations as u64;
     let pb = progress_bar(cfg.show_progress, stages, "bundle adjustment");
     let mut run = cfg.clone();
-    let mut report = adjust_views(&raw, &tpts, sizes, target, &run, &pb)?;
+    let (mut report, mut corrected) = adjust_views(&raw, model, sizes, &run, &pb)?;
     let mut notes = Vec::new();
     if cfg.auto_distortion {
         for _ in 0..5 {
@@ -270,11 +473,12 @@ pub fn calibrate_points(
                 ));
             }
             pb.inc_length(stages);
-            report = adjust_views(&raw, &tpts, sizes, target, &run, &pb)?;
+            (report, corrected) = adjust_views(&raw, model, sizes, &run, &pb)?;
         }
     }
     pb.finish_and_clear();
-    let mut file = build_file(&names, skipped, &report, &run);
+    let mut file = build_file(&names, skipped, &report, &run, model);
+    file.spacing_check = spacing_check(&corrected, &report.state, model)?;
     file.notes = notes;
     Ok(file)
 }
@@ -354,13 +558,13 @@ fn undetermined_terms(rep: &bundle::BundleReport, cfg: &CalibrationConfig) -> Ve
 /// Zhang per camera, single-camera adjustments, the joint adjustment, then the bias passes.
 fn adjust_views(
     raw: &bundle::Observations,
-    tpts: &[Vector3<f64>],
+    model: &DotModel,
     sizes: &[(usize, usize)],
-    target: &Target,
     cfg: &CalibrationConfig,
     pb: &ProgressBar,
-) -> Result<bundle::BundleReport> {
+) -> Result<(bundle::BundleReport, bundle::Observations)> {
     let nc = cfg.cameras;
+    let tpts = &model.points[..];
     // Per camera: Zhang, then a single-camera adjustment.
     let mut mono = Vec::with_capacity(nc);
     for c in 0..nc {
@@ -390,31 +594,47 @@ fn adjust_views(
     let mut report = bundle::adjust(tpts, raw, &state, &cfg.bundle)?;
     state = report.state.clone();
     pb.inc(1);
+    let mut corrected = raw.clone();
     for _ in 0..cfg.bias_iterations {
-        let corrected = correct_bias(raw, &state, target)?;
+        corrected = correct_bias(raw, &state, model)?;
         report = bundle::adjust(tpts, &corrected, &state, &cfg.bundle)?;
         state = report.state.clone();
         pb.inc(1);
     }
-    Ok(report)
+    Ok((report, corrected))
 }
 
-/// Whether the numbered grid appears mirrored (negative handedness) in an image.
-fn is_mirrored(pts: &[Vector2<f64>], target: &Target) -> bool {
-    let (rows, cols) = (target.rows, target.cols);
-    let ucol = pts[cols - 1] - pts[0];
-    let urow = pts[(rows - 1) * cols] - pts[0];
-    ucol.perp(&urow) < 0.0
+/// Whether the numbered grid appears mirrored (negative handedness) in an image: the sign
+/// of the target-plane → image homography's Jacobian at the seen dots' mean.
+fn is_mirrored(pts: &[Vector2<f64>], model: &DotModel) -> bool {
+    let (src, dst): (Vec<Vector2<f64>>, Vec<Vector2<f64>>) = model
+        .points
+        .iter()
+        .zip(pts)
+        .filter(|(_, q)| q.x.is_finite() && q.y.is_finite())
+        .map(|(p, q)| (Vector2::new(p.x, p.y), *q))
+        .unzip();
+    let Some(h) = detect::homography(&src, &dst) else {
+        return false;
+    };
+    let m = src.iter().sum::<Vector2<f64>>() / src.len().max(1) as f64;
+    let s = model.spacing;
+    let map = |p: Vector2<f64>| {
+        let q = h * Vector3::new(p.x, p.y, 1.0);
+        Vector2::new(q.x / q.z, q.y / q.z)
+    };
+    let o = map(m);
+    (map(m + Vector2::new(s, 0.0)) - o).perp(&(map(m + Vector2::new(0.0, s)) - o)) < 0.0
 }
 
 /// Both cameras must see the grid with the same handedness: a rigid transform cannot map a
 /// direct view onto a mirrored one (one camera behind a mirror is a left-handed camera,
 /// which this model does not represent). Both cameras mirrored is fine.
-fn check_handedness(names: &[String], raw: &bundle::Observations, target: &Target) -> Result<()> {
+fn check_handedness(names: &[String], raw: &bundle::Observations, model: &DotModel) -> Result<()> {
     let differ: Vec<&str> = names
         .iter()
         .zip(raw)
-        .filter(|(_, v)| is_mirrored(&v[0], target) != is_mirrored(&v[1], target))
+        .filter(|(_, v)| is_mirrored(&v[0], model) != is_mirrored(&v[1], model))
         .map(|(n, _)| n.as_str())
         .collect();
     if differ.is_empty() {
@@ -449,9 +669,9 @@ fn progress_bar(show: bool, len: u64, msg: &'static str) -> ProgressBar {
 fn correct_bias(
     raw: &bundle::Observations,
     st: &BundleState,
-    target: &Target,
+    model: &DotModel,
 ) -> Result<bundle::Observations> {
-    let tpts = target.points();
+    let tpts = &model.points;
     let stereo = st.stereo.unwrap_or_default();
     raw.iter()
         .zip(&st.poses)
@@ -463,11 +683,14 @@ fn correct_bias(
                     pts.iter()
                         .enumerate()
                         .map(|(d, uv)| {
+                            if !uv.x.is_finite() {
+                                return Ok(*uv);
+                            }
                             let b = detect::centroid_bias_px(
                                 &st.cameras[c],
                                 &p,
                                 &tpts[d],
-                                target.diameter_of(d) / 2.0,
+                                model.diameters[d] / 2.0,
                             )
                             .ok_or_else(|| {
                                 Error::invalid("calibration", "a dot projects behind the camera")
@@ -481,12 +704,71 @@ fn correct_bias(
         .collect()
 }
 
+/// Triangulate every view's dots seen by both cameras with the calibration and compare the
+/// distances of 4-neighbours with the spacing (`None` for one camera).
+fn spacing_check(
+    obs: &bundle::Observations,
+    st: &BundleState,
+    model: &DotModel,
+) -> Result<Option<camera::SpacingCheck>> {
+    let Some(stereo) = st.stereo else {
+        return Ok(None);
+    };
+    let tri = crate::triangulation::Triangulator::new(
+        st.cameras[0],
+        st.cameras[1],
+        stereo,
+        crate::triangulation::TriangulationConfig {
+            max_reprojection_px: f64::INFINITY,
+            ..Default::default()
+        },
+    )?;
+    let (mut n, mut sum, mut sum2) = (0usize, 0.0, 0.0);
+    let cols = model.cols;
+    for v in obs {
+        let x: Vec<Option<Vector3<f64>>> = v[0]
+            .iter()
+            .zip(&v[1])
+            .map(|(a, b)| {
+                if a.x.is_finite() && b.x.is_finite() {
+                    tri.triangulate(*a, *b, None).ok().map(|p| p.position_m)
+                } else {
+                    None
+                }
+            })
+            .collect();
+        for d in 0..x.len() {
+            let Some(p) = x[d] else { continue };
+            let right = (d % cols + 1 < cols).then(|| d + 1);
+            let down = (d + cols < x.len()).then(|| d + cols);
+            for q in [right, down].into_iter().flatten() {
+                if let Some(pq) = x[q] {
+                    let e = (pq - p).norm() / model.spacing - 1.0;
+                    n += 1;
+                    sum += e;
+                    sum2 += e * e;
+                }
+            }
+        }
+    }
+    if n == 0 {
+        return Ok(None);
+    }
+    Ok(Some(camera::SpacingCheck {
+        mean_rel_error: sum / n as f64,
+        rms_rel_error: (sum2 / n as f64).sqrt(),
+        pairs: n,
+    }))
+}
+
 fn build_file(
     names: &[String],
     skipped: Vec<String>,
     rep: &bundle::BundleReport,
     cfg: &CalibrationConfig,
+    model: &DotModel,
 ) -> CalibrationFile {
+    let seen = |e: &&Vector2<f64>| e.x.is_finite();
     let st = &rep.state;
     let nc = st.cameras.len();
     let nv = st.poses.len();
@@ -494,7 +776,10 @@ fn build_file(
     for (v, name) in names.iter().enumerate() {
         let rms: Vec<f64> = rep.residuals_px[v]
             .iter()
-            .map(|r| (r.iter().map(|e| e.norm_squared()).sum::<f64>() / r.len() as f64).sqrt())
+            .map(|r| {
+                let k = r.iter().filter(seen).count().max(1);
+                (r.iter().filter(seen).map(|e| e.norm_squared()).sum::<f64>() / k as f64).sqrt()
+            })
             .collect();
         let rv = st.poses[v].rvec();
         let o = nc * bundle::CAMERA_PARAMS + 6 * v;
@@ -505,8 +790,22 @@ fn build_file(
             rms_px: rms,
             residuals_px: rep.residuals_px[v]
                 .iter()
-                .map(|r| r.iter().map(|e| [e.x, e.y]).collect())
+                .map(|r| r.iter().filter(seen).map(|e| [e.x, e.y]).collect())
                 .collect(),
+            dots: if model.partial {
+                rep.residuals_px[v]
+                    .iter()
+                    .map(|r| {
+                        r.iter()
+                            .zip(&model.labels)
+                            .filter(|(e, _)| e.x.is_finite())
+                            .map(|(_, l)| *l)
+                            .collect()
+                    })
+                    .collect()
+            } else {
+                Vec::new()
+            },
             rvec_rad: [rv.x, rv.y, rv.z],
             tvec_m: [t.x, t.y, t.z],
             rvec_std_rad: [po[0], po[1], po[2]],
@@ -596,6 +895,18 @@ fn build_file(
         cameras: st.cameras.clone(),
         stereo: st.stereo.as_ref().map(StereoExtrinsics::from_pose),
         rms_px: rep.rms_px,
+        camera_rms_px: (0..nc)
+            .map(|c| {
+                let e: Vec<&Vector2<f64>> = rep
+                    .residuals_px
+                    .iter()
+                    .flat_map(|v| v[c].iter())
+                    .filter(seen)
+                    .collect();
+                (e.iter().map(|r| r.norm_squared()).sum::<f64>() / e.len().max(1) as f64).sqrt()
+            })
+            .collect(),
+        spacing_check: None,
         views,
         std: ParameterStd {
             cameras: cams_std,

@@ -10,6 +10,14 @@
 //! a mirror), a rectangular one four, and [`Target::validate`] checks that the markers are
 //! invariant under none but the identity — then every camera numbers the dots the same way,
 //! whatever the in-plane rotation or handedness (mirror) of its image.
+//!
+//! **Hollow-marker form** (`marker_style = "hollow"`, the Vic-3D / DICe convention): a grid
+//! of equal dots, larger than any view, with three hollow ("donut") markers forming an L.
+//! The corner of the L is the origin marker; the +x marker sits `x_marker_offset` pitches
+//! from it along +x, the +y marker `y_marker_offset` pitches along +y. Dot `(i, j)` is at
+//! `(i · spacing, j · spacing, 0)`, with `i, j` counted from the origin marker (negative on
+//! the other side). `rows`/`cols` are optional (informational) for this form: each view
+//! numbers the dots it sees from the markers.
 
 use std::path::Path;
 
@@ -19,13 +27,41 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 
 /// A dot-grid target definition, as read from TOML.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// How the target's orientation markers look.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum MarkerStyle {
+    /// Larger filled dots at `markers` positions of a whole `rows × cols` grid.
+    #[default]
+    Filled,
+    /// Three hollow (ring) markers forming an L; the grid may run off every view.
+    Hollow,
+}
+
+/// A dot-grid target definition, as read from TOML.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Target {
-    /// Number of dot rows.
+    /// Number of dot rows (optional for the hollow form: 0 = not given).
+    #[serde(default)]
     pub rows: usize,
-    /// Number of dot columns.
+    /// Number of dot columns (optional for the hollow form: 0 = not given).
+    #[serde(default)]
     pub cols: usize,
+    /// Marker style: `"filled"` (default) or `"hollow"`.
+    #[serde(default)]
+    pub marker_style: MarkerStyle,
+    /// Hollow form: grid pitches from the origin marker to the +x marker.
+    #[serde(default)]
+    pub x_marker_offset: Option<i64>,
+    /// Hollow form: grid pitches from the origin marker to the +y marker.
+    #[serde(default)]
+    pub y_marker_offset: Option<i64>,
+    /// Hollow form: diameter of the hole of a hollow marker, metres (key
+    /// `marker_hole_diameter` or `marker_hole_diameter_m`; default half the marker's outer
+    /// diameter). Only the renderer uses it; detection finds the hole by itself.
+    #[serde(default, alias = "marker_hole_diameter_m")]
+    pub marker_hole_diameter: Option<f64>,
     /// Dot pitch, metres (key `spacing`, or `spacing_m`).
     #[serde(alias = "spacing_m")]
     pub spacing: f64,
@@ -35,7 +71,8 @@ pub struct Target {
     /// Dark dots on a bright background (`true`) or bright dots on a dark one.
     pub dark_dots: bool,
     /// Diameter of the marker dots, metres (required when `markers` is not empty; key
-    /// `marker_diameter`, or `marker_diameter_m`).
+    /// `marker_diameter`, or `marker_diameter_m`). Hollow form: the rings' outer diameter,
+    /// optional (default `dot_diameter`).
     #[serde(default, alias = "marker_diameter_m")]
     pub marker_diameter: Option<f64>,
     /// Marker dot positions, `[row, col]`.
@@ -67,8 +104,87 @@ impl Target {
         Ok(t)
     }
 
+    /// Whether this is the hollow-marker form.
+    pub fn is_hollow(&self) -> bool {
+        self.marker_style == MarkerStyle::Hollow
+    }
+
+    /// Hollow form: `(x_marker_offset, y_marker_offset)` (0 for the filled form).
+    pub fn marker_offsets(&self) -> (i64, i64) {
+        (
+            self.x_marker_offset.unwrap_or(0),
+            self.y_marker_offset.unwrap_or(0),
+        )
+    }
+
+    /// Hollow form: outer and hole diameters of the markers, metres.
+    pub fn hollow_marker_diameters(&self) -> (f64, f64) {
+        let outer = self.marker_diameter.unwrap_or(self.dot_diameter);
+        (outer, self.marker_hole_diameter.unwrap_or(0.5 * outer))
+    }
+
+    fn validate_hollow(&self) -> Result<()> {
+        if !(self.spacing > 0.0 && self.spacing.is_finite()) {
+            return Err(Error::invalid("target.spacing", "must be > 0 (metres)"));
+        }
+        if !(self.dot_diameter > 0.0 && self.dot_diameter < self.spacing) {
+            return Err(Error::invalid(
+                "target.dot_diameter",
+                "must be > 0 and smaller than the spacing (metres)",
+            ));
+        }
+        let (Some(xo), Some(yo)) = (self.x_marker_offset, self.y_marker_offset) else {
+            return Err(Error::invalid(
+                "target",
+                "marker_style = \"hollow\" needs x_marker_offset and y_marker_offset (grid \
+                 pitches from the origin marker to the +x and the +y marker)",
+            ));
+        };
+        if xo < 1 || yo < 1 || xo == yo {
+            return Err(Error::invalid(
+                "target.x_marker_offset",
+                format!(
+                    "x_marker_offset = {xo}, y_marker_offset = {yo}: both must be at least 1 and \
+                     differ (equal offsets leave x and y indistinguishable)"
+                ),
+            ));
+        }
+        if !self.markers.is_empty() {
+            return Err(Error::invalid(
+                "target.markers",
+                "not used by marker_style = \"hollow\" (the markers are found from their holes)",
+            ));
+        }
+        let (outer, hole) = self.hollow_marker_diameters();
+        if !(outer > 0.0 && outer < self.spacing && hole > 0.0 && hole < 0.9 * outer) {
+            return Err(Error::invalid(
+                "target.marker_hole_diameter",
+                "the marker's outer diameter must be below the spacing and its hole between 0 and \
+                 90 % of the outer diameter",
+            ));
+        }
+        if (self.rows != 0 || self.cols != 0)
+            && ((self.cols as i64) <= xo || (self.rows as i64) <= yo)
+        {
+            return Err(Error::invalid(
+                "target",
+                "rows/cols are smaller than the marker offsets (rows and cols count dots)",
+            ));
+        }
+        Ok(())
+    }
+
     /// Check sizes, units and that the markers (if any) fix the orientation uniquely.
     pub fn validate(&self) -> Result<()> {
+        if self.is_hollow() {
+            return self.validate_hollow();
+        }
+        if self.x_marker_offset.is_some() || self.y_marker_offset.is_some() {
+            return Err(Error::invalid(
+                "target.x_marker_offset",
+                "marker offsets need marker_style = \"hollow\"",
+            ));
+        }
         if self.rows < 3 || self.cols < 3 {
             return Err(Error::invalid("target", "rows and cols must be at least 3"));
         }
@@ -221,6 +337,7 @@ mod tests {
             dark_dots: true,
             marker_diameter: Some(0.0014),
             markers: vec![[3, 3], [3, 5], [5, 3]],
+            ..Default::default()
         };
         assert!(t.validate().is_err(), "symmetric about the diagonal");
         t.markers = vec![[3, 3], [3, 5], [6, 3]];

@@ -812,6 +812,8 @@ mod tests {
             cameras: vec![Camera::pinhole(fx, fx, 200, 150); 2],
             stereo: Some(StereoExtrinsics::from_pose(&pose)),
             rms_px: 0.01,
+            camera_rms_px: Vec::new(),
+            spacing_check: None,
             views: Vec::new(),
             std: Default::default(),
             stereo_angle_deg: Some(angle_deg),

@@ -40,3 +40,7 @@ pub use line::{
 };
 pub use map::{map_figure, Colormap, MapFigure, MapPanel};
 pub use theme::palette;
+
+// Drawing primitives for other stages' diagnostic images (calibrate --debug-images).
+pub(crate) use canvas::{write_png, Align, Canvas, VAlign};
+pub(crate) use theme::Font;

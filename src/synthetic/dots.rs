@@ -501,6 +501,7 @@ mod tests {
             dark_dots: true,
             marker_diameter: None,
             markers: vec![],
+            ..Default::default()
         }
     }
 

@@ -466,6 +466,8 @@ impl Experiment {
             cameras: seen.iter().map(|s| s.0).collect(),
             stereo,
             rms_px: 0.0,
+            camera_rms_px: Vec::new(),
+            spacing_check: None,
             views: Vec::new(),
             std: Default::default(),
             stereo_angle_deg: (self.rig.len() == 2).then_some(self.scene.cameras.stereo_angle_deg),

@@ -79,9 +79,52 @@ impl DotsRenderConfig {
     }
 }
 
+/// Index range `(i0, i1, j0, j1)` of a hollow-marker target's printed grid: `cols × rows`
+/// dots centred on the markers' L, or `None` (unbounded: the plate fills every view) when
+/// rows/cols are not given.
+pub fn hollow_extent(target: &Target) -> Option<(i64, i64, i64, i64)> {
+    if target.rows == 0 || target.cols == 0 {
+        return None;
+    }
+    let (xo, yo) = target.marker_offsets();
+    let i0 = -((target.cols as i64 - 1 - xo) / 2);
+    let j0 = -((target.rows as i64 - 1 - yo) / 2);
+    Some((
+        i0,
+        i0 + target.cols as i64 - 1,
+        j0,
+        j0 + target.rows as i64 - 1,
+    ))
+}
+
+/// Hollow-marker form of [`dot_at`]: equal dots on the (bounded or unbounded) grid, the
+/// three markers rings.
+fn hollow_dot_at(target: &Target, p: &Vector3<f64>) -> (bool, f64) {
+    let s = target.spacing;
+    let mut i = (p.x / s).round();
+    let mut j = (p.y / s).round();
+    if let Some((i0, i1, j0, j1)) = hollow_extent(target) {
+        i = i.clamp(i0 as f64, i1 as f64);
+        j = j.clamp(j0 as f64, j1 as f64);
+    }
+    let d = ((p.x - i * s).powi(2) + (p.y - j * s).powi(2)).sqrt();
+    let (xo, yo) = target.marker_offsets();
+    let ij = (i as i64, j as i64);
+    if ij == (0, 0) || ij == (xo, 0) || ij == (0, yo) {
+        let (outer, hole) = target.hollow_marker_diameters();
+        let (ro, rh) = (outer / 2.0, hole / 2.0);
+        return (d < ro && d >= rh, (d - ro).abs().min((d - rh).abs()));
+    }
+    let rad = target.dot_diameter / 2.0;
+    (d < rad, (d - rad).abs())
+}
+
 /// Fraction of the target that is dot at target-plane point `p` (0 or 1), and the distance
 /// from `p` to the nearest dot edge, metres.
 fn dot_at(target: &Target, p: &Vector3<f64>) -> (bool, f64) {
+    if target.is_hollow() {
+        return hollow_dot_at(target, p);
+    }
     let s = target.spacing;
     let c = (p.x / s).round();
     let r = (p.y / s).round();
@@ -312,12 +355,29 @@ pub fn random_poses(
     s: &PoseSampling,
 ) -> Result<Vec<Pose>> {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(s.seed);
-    let pts = target.points();
-    let centre = Vector3::new(
-        (target.cols as f64 - 1.0) * target.spacing / 2.0,
-        (target.rows as f64 - 1.0) * target.spacing / 2.0,
-        0.0,
-    );
+    let (pts, centre) = if target.is_hollow() {
+        // The dots that must be in view: the whole printed grid, or (unbounded) the
+        // markers' L with one pitch around it.
+        let (xo, yo) = target.marker_offsets();
+        let (i0, i1, j0, j1) = hollow_extent(target).unwrap_or((-1, xo + 1, -1, yo + 1));
+        let sp = target.spacing;
+        let pts: Vec<Vector3<f64>> = (j0..=j1)
+            .flat_map(|j| (i0..=i1).map(move |i| Vector3::new(i as f64 * sp, j as f64 * sp, 0.0)))
+            .collect();
+        let c = Vector3::new(
+            (i0 + i1) as f64 * sp / 2.0,
+            (j0 + j1) as f64 * sp / 2.0,
+            0.0,
+        );
+        (pts, c)
+    } else {
+        let c = Vector3::new(
+            (target.cols as f64 - 1.0) * target.spacing / 2.0,
+            (target.rows as f64 - 1.0) * target.spacing / 2.0,
+            0.0,
+        );
+        (target.points(), c)
+    };
     let mut out = Vec::with_capacity(n);
     let mut attempts = 0usize;
     while out.len() < n {

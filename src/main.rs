@@ -533,17 +533,26 @@ fn bench(a: BenchArgs, quiet: bool) -> anyhow::Result<()> {
 #[command(allow_negative_numbers = true)]
 struct ProcessArgs {
     /// Experiment folder (frames/cam0, frames/cam1, experiment.toml; frames/cam0 alone for
-    /// 2-D DIC).
-    expdir: PathBuf,
+    /// 2-D DIC). Several folders (or --list) run a batch: each is reduced in turn, a failing
+    /// one does not stop the others, and a summary table and batch.json end the run.
+    #[arg(value_name = "EXPDIR", required_unless_present = "list")]
+    expdirs: Vec<PathBuf>,
+    /// A file listing experiment folders for a batch, one per line (`#` comments and blank
+    /// lines ignored; relative paths from the current folder); adds to any EXPDIR given.
+    #[arg(long, value_name = "FILE")]
+    list: Option<PathBuf>,
     /// Stereo calibration (calib.json from `shockdic calibrate`); not used by a 2-D run
     /// (a single-camera experiment: no frames/cam1, or cameras = 1 in experiment.toml).
+    /// In a batch it serves every experiment.
     #[arg(long)]
     calib: Option<PathBuf>,
     /// Correlate only the macroscale window's points and write profile.csv, report.json and
     /// process.json (no fields): a first look in seconds.
     #[arg(long)]
     macro_only: bool,
-    /// Output folder (default: EXPDIR/process).
+    /// Output folder (default: EXPDIR/process). In a batch: the parent folder of one results
+    /// folder per experiment, named after the experiment folder, and of batch.json (default:
+    /// EXPDIR/process each, batch.json in the current folder).
     #[arg(short, long)]
     output: Option<PathBuf>,
     /// Subset side, px (odd).
@@ -614,9 +623,124 @@ struct ProcessArgs {
     threads: usize,
 }
 
+/// `process` with several experiments failed on some of them (exit code 1; the table and
+/// batch.json say which and why).
+#[derive(Debug)]
+struct BatchFailed {
+    failed: usize,
+    total: usize,
+    json: PathBuf,
+}
+
+impl std::fmt::Display for BatchFailed {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} of {} experiment(s) failed (reasons in the table above and in {})",
+            self.failed,
+            self.total,
+            self.json.display()
+        )
+    }
+}
+
+impl std::error::Error for BatchFailed {}
+
+/// The experiment folders of `process`: EXPDIR arguments, then the --list file's.
+fn process_expdirs(a: &ProcessArgs) -> anyhow::Result<Vec<PathBuf>> {
+    let mut dirs = a.expdirs.clone();
+    if let Some(list) = &a.list {
+        dirs.extend(shockdic::pipeline::batch::read_list(list).context("--list")?);
+    }
+    Ok(dirs)
+}
+
 fn process(a: ProcessArgs, quiet: bool, no_guards: bool) -> anyhow::Result<()> {
+    let expdirs = process_expdirs(&a)?;
+    let cfg = process_config(&a, quiet, no_guards)?;
+    if a.list.is_none() && expdirs.len() == 1 {
+        process_single(&a, &expdirs[0], &cfg, quiet)
+    } else {
+        process_batch(&a, &expdirs, cfg, quiet)
+    }
+}
+
+fn process_batch(
+    a: &ProcessArgs,
+    expdirs: &[PathBuf],
+    mut cfg: shockdic::pipeline::ProcessConfig,
+    quiet: bool,
+) -> anyhow::Result<()> {
+    use shockdic::pipeline::batch::{self, BatchStatus};
+    let items = batch::plan(expdirs, a.output.as_deref())?;
+    let json = match &a.output {
+        Some(parent) => {
+            std::fs::create_dir_all(parent)
+                .with_context(|| format!("cannot create {}", parent.display()))?;
+            parent.join(batch::BATCH_JSON)
+        }
+        None => PathBuf::from(batch::BATCH_JSON),
+    };
+    // One bar for the batch; the stages' own bars would fight with it.
+    cfg.progress = false;
+    let bar = if quiet {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(items.len() as u64)
+    };
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("process {bar:30} {pos}/{len} {msg}")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let n = items.len();
+    let report = batch::run_batch(
+        &items,
+        a.calib.as_deref(),
+        &cfg,
+        |_, item| bar.set_message(item.expdir.display().to_string()),
+        |i, row| {
+            bar.inc(1);
+            if !quiet {
+                let what = match (&row.status, &row.error) {
+                    (BatchStatus::Failed, Some(e)) => format!("failed: {e}"),
+                    _ => format!("ok -> {}", row.output),
+                };
+                bar.println(format!(
+                    "process: [{}/{n}] {} {what} ({:.1} s)",
+                    i + 1,
+                    row.experiment,
+                    row.wall_time_s
+                ));
+                for w in &row.warnings {
+                    bar.println(format!("warning: {}: {w}", row.experiment));
+                }
+            }
+        },
+    );
+    bar.finish_and_clear();
+    batch::write_report(&json, &report)?;
+    out!("{}", batch::table(&report));
+    if report.failed > 0 {
+        return Err(BatchFailed {
+            failed: report.failed,
+            total: report.experiments,
+            json,
+        }
+        .into());
+    }
+    if !quiet {
+        eprintln!("process: summary in {}", json.display());
+    }
+    Ok(())
+}
+
+fn process_config(
+    a: &ProcessArgs,
+    quiet: bool,
+    no_guards: bool,
+) -> anyhow::Result<shockdic::pipeline::ProcessConfig> {
     use shockdic::kinematics::VelocitySmoothing;
-    use shockdic::pipeline::{run, ProcessConfig, ProcessOutcome};
+    use shockdic::pipeline::ProcessConfig;
     let roi = a
         .roi
         .as_deref()
@@ -671,34 +795,24 @@ fn process(a: ProcessArgs, quiet: bool, no_guards: bool) -> anyhow::Result<()> {
         progress: !quiet,
         guards: !no_guards,
     };
-    let out = a.output.clone().unwrap_or_else(|| a.expdir.join("process"));
-    let toml = a.expdir.join("experiment.toml");
-    let mut inputs: Vec<&Path> = vec![toml.as_path()];
-    if let Some(c) = &a.calib {
-        inputs.push(c.as_path());
-    }
-    for name in [
-        "profile.csv",
-        "report.json",
-        "process.json",
-        "fields.h5",
-        "fields.mat",
-    ] {
-        refuse_overwrite(&out.join(name), &inputs)?;
-    }
-    for input in [
-        a.expdir.join("frames"),
-        a.expdir.join("frames/cam0"),
-        a.expdir.join("frames/cam1"),
-    ] {
-        refuse_overwrite(&out, &[&input])?;
-    }
-    let outcome = run(&a.expdir, a.calib.as_deref(), &out, &cfg, |s| {
+    Ok(cfg)
+}
+
+fn process_single(
+    a: &ProcessArgs,
+    expdir: &Path,
+    cfg: &shockdic::pipeline::ProcessConfig,
+    quiet: bool,
+) -> anyhow::Result<()> {
+    use shockdic::pipeline::{run, ProcessOutcome};
+    let out = a.output.clone().unwrap_or_else(|| expdir.join("process"));
+    shockdic::pipeline::batch::check_outputs(expdir, a.calib.as_deref(), &out)?;
+    let outcome = run(expdir, a.calib.as_deref(), &out, cfg, |s| {
         if !quiet {
             eprintln!("process: {:<14} {:>8.2} s", s.stage, s.seconds);
         }
     })
-    .with_context(|| format!("process {}", a.expdir.display()))?;
+    .with_context(|| format!("process {}", expdir.display()))?;
     let summary = match outcome {
         ProcessOutcome::Stereo(s) => s,
         ProcessOutcome::Planar(s) => {
@@ -1415,7 +1529,12 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {}", error_chain(&e));
-            ExitCode::from(2)
+            // A batch where some experiments failed is not a usage error.
+            if e.downcast_ref::<BatchFailed>().is_some() {
+                ExitCode::from(1)
+            } else {
+                ExitCode::from(2)
+            }
         }
     }
 }

@@ -434,7 +434,12 @@ impl CalibrationFile {
     /// Read and validate a `calib.json`.
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let c: CalibrationFile = serde_json::from_str(&text)
+        Self::parse(&text, path)
+    }
+
+    /// Parse and validate `calib.json` text; `path` names the source in error messages.
+    pub fn parse(text: &str, path: &Path) -> Result<Self> {
+        let c: CalibrationFile = serde_json::from_str(text)
             .map_err(|e| Error::format(path, format!("not a calib.json: {e}")))?;
         if c.cameras.is_empty() || c.cameras.len() > 2 {
             return Err(Error::format(path, "`cameras` must hold 1 or 2 cameras"));

@@ -47,7 +47,12 @@ impl Target {
     /// Read and validate a target file.
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let t: Target = toml::from_str(&text)
+        Self::parse(&text, path)
+    }
+
+    /// Parse and validate target TOML text; `path` names the source in error messages.
+    pub fn parse(text: &str, path: &Path) -> Result<Self> {
+        let t: Target = toml::from_str(text)
             .map_err(|e| Error::format(path, format!("not a dot-grid target: {e}")))?;
         t.validate().map_err(|e| e.in_file(path))?;
         // A printed target's pitch and dots lie between 10 µm and 100 mm: a value outside is

@@ -60,11 +60,16 @@ impl ExperimentInfo {
     pub fn load(dir: &Path) -> Result<Self> {
         let path = dir.join("experiment.toml");
         let text = std::fs::read_to_string(&path).map_err(|e| Error::io(&path, e))?;
+        Self::parse(&text, &path)
+    }
+
+    /// Parse and check `experiment.toml` text; `path` names the source in error messages.
+    pub fn parse(text: &str, path: &Path) -> Result<Self> {
         let info: ExperimentInfo =
-            toml::from_str(&text).map_err(|e| Error::format(&path, e.to_string()))?;
+            toml::from_str(text).map_err(|e| Error::format(path, e.to_string()))?;
         if !(info.frame_interval_s.is_finite() && info.frame_interval_s > 0.0) {
             return Err(Error::format(
-                &path,
+                path,
                 format!(
                     "frame_interval_s = {} s: frame times must increase (a positive interval)",
                     info.frame_interval_s
@@ -73,18 +78,18 @@ impl ExperimentInfo {
         }
         if info.first_frame_time_s.is_nan() {
             return Err(Error::format(
-                &path,
+                path,
                 "first_frame_time_s is missing: give the time of frame 0 (the reference) after \
                  flyer–target contact, in s (0 if frame 0 is at contact)",
             ));
         }
         if !info.first_frame_time_s.is_finite() {
-            return Err(Error::format(&path, "first_frame_time_s is not finite"));
+            return Err(Error::format(path, "first_frame_time_s is not finite"));
         }
         if let Some(c) = info.cameras {
             if c != 1 && c != 2 {
                 return Err(Error::format(
-                    &path,
+                    path,
                     format!("cameras = {c}: 1 (2-D DIC) or 2 (stereo)"),
                 ));
             }
@@ -97,7 +102,7 @@ impl ExperimentInfo {
             if let Some(v) = v {
                 if !(v.is_finite() && v > 0.0) {
                     return Err(Error::format(
-                        &path,
+                        path,
                         format!("{name} = {v}: must be positive"),
                     ));
                 }

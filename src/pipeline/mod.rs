@@ -8,6 +8,7 @@
 //! The output layout is fixed (README, "`shockdic process`"): `OUT/fields/` (or
 //! `OUT/fields.h5`), `OUT/profile.csv`, `OUT/report.json`, `OUT/process.json`.
 
+pub mod batch;
 pub mod experiment;
 pub mod planar;
 pub mod track;

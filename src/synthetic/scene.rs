@@ -226,10 +226,16 @@ impl RenderScene {
     /// Parse and validate; errors name the file.
     pub fn load(path: &Path) -> Result<(RenderScene, String)> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let scene: RenderScene =
-            toml::from_str(&text).map_err(|e| Error::format(path, e.to_string()))?;
-        scene.validate().map_err(|e| e.in_file(path))?;
+        let scene = Self::parse(&text, path)?;
         Ok((scene, text))
+    }
+
+    /// Parse and validate scene TOML text; `path` names the source in error messages.
+    pub fn parse(text: &str, path: &Path) -> Result<RenderScene> {
+        let scene: RenderScene =
+            toml::from_str(text).map_err(|e| Error::format(path, e.to_string()))?;
+        scene.validate().map_err(|e| e.in_file(path))?;
+        Ok(scene)
     }
 
     /// Check ranges.

@@ -322,6 +322,16 @@ impl StereoExtrinsics {
                 "not a rotation matrix (determinant must be 1)",
             ));
         }
+        // A determinant of 1 alone lets a shear or a stretch through (diag(2, 0.5, 1)).
+        if (m.transpose() * m - Matrix3::identity()).amax() > 1e-6 {
+            return Err(Error::invalid(
+                "stereo.R",
+                "not a rotation matrix (R^T R must be the identity)",
+            ));
+        }
+        if self.t.iter().any(|v| !v.is_finite()) {
+            return Err(Error::invalid("stereo.T", "a component is not finite"));
+        }
         Ok(Pose {
             rotation: Rotation3::from_matrix(&m),
             translation: Vector3::new(self.t[0], self.t[1], self.t[2]),

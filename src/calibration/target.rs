@@ -43,6 +43,9 @@ pub struct Target {
     pub markers: Vec<[usize; 2]>,
 }
 
+/// Largest `rows` or `cols` of a target.
+pub const MAX_DOTS_PER_SIDE: usize = 10_000;
+
 impl Target {
     /// Read and validate a target file.
     pub fn load(path: &Path) -> Result<Self> {
@@ -76,6 +79,17 @@ impl Target {
     pub fn validate(&self) -> Result<()> {
         if self.rows < 3 || self.cols < 3 {
             return Err(Error::invalid("target", "rows and cols must be at least 3"));
+        }
+        // A printed grid has tens to hundreds of dots a side; beyond this the dot list
+        // (rows × cols) would overflow or not fit in memory.
+        if self.rows > MAX_DOTS_PER_SIDE || self.cols > MAX_DOTS_PER_SIDE {
+            return Err(Error::invalid(
+                "target",
+                format!(
+                    "rows = {}, cols = {}: at most {MAX_DOTS_PER_SIDE} dots a side",
+                    self.rows, self.cols
+                ),
+            ));
         }
         if !(self.spacing > 0.0 && self.spacing.is_finite()) {
             return Err(Error::invalid("target.spacing", "must be > 0 (metres)"));

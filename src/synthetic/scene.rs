@@ -252,7 +252,9 @@ impl RenderScene {
             format!("must be at least 16 px, got {}×{}", c.width_px, c.height_px),
         )?;
         check(
-            c.width_px * c.height_px <= 16_000_000,
+            c.width_px
+                .checked_mul(c.height_px)
+                .is_some_and(|n| n <= 16_000_000),
             "cameras.width_px/height_px",
             "larger than 16 Mpx".into(),
         )?;

@@ -81,7 +81,11 @@ fn the_reference_target_parses() {
 /// (a panic); a grid of 10^6 × 10^6 dots exhausted memory.
 #[test]
 fn a_target_too_large_to_hold_is_refused() {
-    for (rows, cols) in [("8589934592", "2147483648"), ("1000000", "1000000")] {
+    for (rows, cols) in [
+        ("8589934592", "2147483648"),
+        ("1000000", "1000000"),
+        ("3", "1001"),
+    ] {
         let text = target(rows, cols, "[[0, 0], [0, 2], [2, 0]]");
         let e = Target::parse(&text, Path::new("t.toml"))
             .unwrap_err()

@@ -44,7 +44,7 @@ pub struct Target {
 }
 
 /// Largest `rows` or `cols` of a target.
-pub const MAX_DOTS_PER_SIDE: usize = 10_000;
+pub const MAX_DOTS_PER_SIDE: usize = 1_000;
 
 impl Target {
     /// Read and validate a target file.

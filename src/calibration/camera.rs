@@ -322,6 +322,16 @@ impl StereoExtrinsics {
                 "not a rotation matrix (determinant must be 1)",
             ));
         }
+        // A determinant of 1 alone lets a shear or a stretch through (diag(2, 0.5, 1)).
+        if (m.transpose() * m - Matrix3::identity()).amax() > 1e-6 {
+            return Err(Error::invalid(
+                "stereo.R",
+                "not a rotation matrix (R^T R must be the identity)",
+            ));
+        }
+        if self.t.iter().any(|v| !v.is_finite()) {
+            return Err(Error::invalid("stereo.T", "a component is not finite"));
+        }
         Ok(Pose {
             rotation: Rotation3::from_matrix(&m),
             translation: Vector3::new(self.t[0], self.t[1], self.t[2]),
@@ -457,7 +467,12 @@ impl CalibrationFile {
     /// Read and validate a `calib.json`.
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let c: CalibrationFile = serde_json::from_str(&text)
+        Self::parse(&text, path)
+    }
+
+    /// Parse and validate `calib.json` text; `path` names the source in error messages.
+    pub fn parse(text: &str, path: &Path) -> Result<Self> {
+        let c: CalibrationFile = serde_json::from_str(text)
             .map_err(|e| Error::format(path, format!("not a calib.json: {e}")))?;
         if c.cameras.is_empty() || c.cameras.len() > 2 {
             return Err(Error::format(path, "`cameras` must hold 1 or 2 cameras"));

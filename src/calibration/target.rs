@@ -80,11 +80,19 @@ pub struct Target {
     pub markers: Vec<[usize; 2]>,
 }
 
+/// Largest `rows` or `cols` of a target.
+pub const MAX_DOTS_PER_SIDE: usize = 1_000;
+
 impl Target {
     /// Read and validate a target file.
     pub fn load(path: &Path) -> Result<Self> {
         let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-        let t: Target = toml::from_str(&text)
+        Self::parse(&text, path)
+    }
+
+    /// Parse and validate target TOML text; `path` names the source in error messages.
+    pub fn parse(text: &str, path: &Path) -> Result<Self> {
+        let t: Target = toml::from_str(text)
             .map_err(|e| Error::format(path, format!("not a dot-grid target: {e}")))?;
         t.validate().map_err(|e| e.in_file(path))?;
         // A printed target's pitch and dots lie between 10 µm and 100 mm: a value outside is
@@ -187,6 +195,17 @@ impl Target {
         }
         if self.rows < 3 || self.cols < 3 {
             return Err(Error::invalid("target", "rows and cols must be at least 3"));
+        }
+        // A printed grid has tens to hundreds of dots a side; beyond this the dot list
+        // (rows × cols) would overflow or not fit in memory.
+        if self.rows > MAX_DOTS_PER_SIDE || self.cols > MAX_DOTS_PER_SIDE {
+            return Err(Error::invalid(
+                "target",
+                format!(
+                    "rows = {}, cols = {}: at most {MAX_DOTS_PER_SIDE} dots a side",
+                    self.rows, self.cols
+                ),
+            ));
         }
         if !(self.spacing > 0.0 && self.spacing.is_finite()) {
             return Err(Error::invalid("target.spacing", "must be > 0 (metres)"));

@@ -75,7 +75,9 @@ fn main() -> anyhow::Result<()> {
     let summary = process(&exp, &calib_path, &processed, &cfg, |st| {
         eprintln!("process: {:<14} {:>8.2} s", st.stage, st.seconds);
     })?;
-    let m = &summary.metrics;
+    let m = summary.metrics.as_ref().ok_or_else(|| {
+        anyhow::anyhow!("process wrote no metrics (see process.json: metrics_error)")
+    })?;
     // The truth profile (mean over the renderer's whole common view) for comparison.
     let truth = Table::read(exp.join("truth/profile.csv"))?;
     let tm = analyze(

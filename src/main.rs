@@ -726,14 +726,19 @@ fn process(a: ProcessArgs, quiet: bool, no_guards: bool) -> anyhow::Result<()> {
             return Ok(());
         }
     };
-    for w in &summary.metrics.warnings {
+    let Some(m) = &summary.metrics else {
+        return Ok(());
+    };
+    for w in &m.warnings {
         eprintln!("warning: {w}");
+    }
+    for w in &summary.calibration_checks.accepted {
+        eprintln!("warning: {w} (accepted: --no-guards)");
     }
     if !quiet {
         for k in &summary.skipped {
             eprintln!("process: skipped {}: {}", k.stage, k.reason);
         }
-        let m = &summary.metrics;
         eprintln!(
             "process: {}x{} points × {} frames, {:.1} % valid; window {} points; plateau {:.1} m/s, rise {:.0} ns, peak memory {:.0} MB, total {:.1} s -> {}",
             summary.grid[0],

@@ -16,7 +16,8 @@ use crate::{Error, Result};
 /// frame_count = 128              # optional: checked against both stacks
 /// cameras = 2                    # optional: 2 (stereo) or 1 (2-D DIC of cam0 only)
 /// scale_m_per_px = 70e-6         # image scale at the specimen, m/px: required for 2-D
-///                                # (a single camera), informative for stereo
+///                                # (a single camera), checked against the calibration for stereo
+/// stereo_angle_deg = 15.6        # optional: the rig's stereo angle, checked against the calibration
 /// thickness_m = 6.89e-3          # for the shock metrics (or --thickness)
 /// rho0 = 1483.62                 # kg/m³, for the shock metrics (or --rho0)
 /// c0 = 2900.0                    # m/s, optional (Bland, viscosity)
@@ -41,6 +42,10 @@ pub struct ExperimentInfo {
     /// Nominal image scale at the specimen, m/px.
     #[serde(default)]
     pub scale_m_per_px: Option<f64>,
+    /// The rig's stereo angle (between the optical axes) as set up, degrees: if stated,
+    /// `process` checks the calibration against it.
+    #[serde(default)]
+    pub stereo_angle_deg: Option<f64>,
     /// Sample thickness, m.
     #[serde(default)]
     pub thickness_m: Option<f64>,
@@ -93,6 +98,7 @@ impl ExperimentInfo {
             ("thickness_m", info.thickness_m),
             ("rho0", info.rho0),
             ("scale_m_per_px", info.scale_m_per_px),
+            ("stereo_angle_deg", info.stereo_angle_deg),
         ] {
             if let Some(v) = v {
                 if !(v.is_finite() && v > 0.0) {
@@ -198,9 +204,14 @@ pub const TEMPLATE: &str = r#"# experiment.toml: timing of the frames and the sa
 # there is no frames/cam1 folder).
 # cameras = 2
 
-# Image scale at the specimen, m/px (> 0): required for 2-D DIC, informative for stereo.
-# 70 um/px: 70e-6.
+# Image scale at the specimen, m/px (> 0): required for 2-D DIC. For stereo, `process`
+# checks the calibration against it (the reconstructed reference within 10 %). 70 um/px: 70e-6.
 # scale_m_per_px = 70e-6
+
+# Stereo angle of the rig as set up, degrees (optional, stereo only): the angle between the
+# two cameras' optical axes. `process` checks the calibration against it (within 2 deg), so
+# a calibration of another rig is refused instead of scaling W. The study's rig: 15.6.
+# stereo_angle_deg = 15.6
 
 # Sample (target) thickness, m (> 0; or `process --thickness`). 6.89 mm: 6.89e-3.
 # Needed for the shock metrics (Us, stress, strain rate).

@@ -10,6 +10,7 @@
 
 pub mod experiment;
 pub mod planar;
+pub mod sanity;
 pub mod track;
 
 use std::path::{Path, PathBuf};
@@ -224,8 +225,14 @@ pub struct ProcessSummary {
     pub timing: Vec<StageTime>,
     /// Peak resident memory of the process, bytes (Linux; 0 where unknown).
     pub peak_memory_bytes: u64,
-    /// The metrics written to report.json.
-    pub metrics: ShockMetrics,
+    /// The calibration sanity checks ([`sanity`]): what they measured, which ran, and
+    /// which failed but were accepted (`--no-guards`).
+    pub calibration_checks: sanity::CalibrationChecks,
+    /// The metrics written to report.json; `null` when they failed (see `metrics_error`).
+    pub metrics: Option<ShockMetrics>,
+    /// Why there are no metrics (the profile and the fields are still written).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub metrics_error: Option<String>,
     /// Output files.
     pub outputs: Vec<String>,
 }
@@ -412,6 +419,10 @@ fn process_inner(
 
     // 1–2. Tracking and triangulation (of the window's points only with --macro-only).
     let mut skipped = Vec::new();
+    let mut reference_checks = None;
+    // The field of view, from the whole grid's reference (a --macro-only run tracks only
+    // the window's points).
+    let mut full_grid: Option<Vec<[f64; 3]>> = None;
     let (mut tracked, reference_pass) = if let Some(t) = reuse {
         if t.status.len() != t.px.len() * stacks[0].len() {
             return Err(Error::invalid(
@@ -432,7 +443,11 @@ fn process_inner(
                 frame: None,
             },
         )?;
+        reference_checks = Some(sanity::check_reference(
+            &first, &tri, &info, calib_path, cfg.guards,
+        )?);
         let roi = window_roi(&first, cfg.window_m)?;
+        full_grid = Some(first.reference_m.clone());
         let mut t = track::track(
             &stacks,
             &tri,
@@ -474,6 +489,10 @@ fn process_inner(
             &TrackOptions::default(),
         )?;
         (t, 0)
+    };
+    let mut calibration_checks = match reference_checks {
+        Some(c) => c,
+        None => sanity::check_reference(&tracked, &tri, &info, calib_path, cfg.guards)?,
     };
     let kept = keep.then(|| tracked.clone());
     stage("read frames", tracked.seconds[0], &mut timing);
@@ -527,7 +546,7 @@ fn process_inner(
         // averages everything (a 5 "m" window meant as 5 mm), which is refused; one larger
         // than the field in either direction is a warning.
         let (mut ex, mut ey) = (0.0f64, 0.0f64);
-        for r in &tracked.reference_m {
+        for r in full_grid.as_ref().unwrap_or(&tracked.reference_m) {
             if r[0].is_finite() && r[1].is_finite() {
                 ex = ex.max(r[0].abs());
                 ey = ey.max(r[1].abs());
@@ -687,11 +706,29 @@ fn process_inner(
     }
     stage("write", write_s, &mut timing);
 
-    // 7. Metrics of the profile.
-    let mut metrics = analyze(&times, &ufs, &mcfg).map_err(|e| e.in_file(&profile_path))?;
-    metrics.warnings.extend(window_warning);
+    // 7. Metrics of the profile, after the camera-order check (the fields and the profile
+    // are written first, so a refused run can be inspected; process.json always is).
     let report_path = out.join("report.json");
-    write_json(&report_path, &metrics)?;
+    let metrics = sanity::check_camera_order(
+        &w_mean,
+        median_sigma_w_m,
+        calib_path,
+        &mut calibration_checks,
+        cfg.guards,
+    )
+    .and_then(|()| analyze(&times, &ufs, &mcfg).map_err(|e| e.in_file(&profile_path)))
+    .and_then(|mut m| {
+        m.warnings.extend(window_warning);
+        write_json(&report_path, &m)?;
+        Ok(m)
+    });
+    let (metrics, metrics_error) = match metrics {
+        Ok(m) => (Ok(m), None),
+        Err(e) => {
+            let text = e.to_string();
+            (Err(e), Some(text))
+        }
+    };
 
     let counts = status_counts(&status_field);
     let ok = counts.get("ok").copied().unwrap_or(0);
@@ -731,7 +768,9 @@ fn process_inner(
             t
         },
         peak_memory_bytes: peak_memory_bytes(),
-        metrics,
+        calibration_checks,
+        metrics: metrics.as_ref().ok().cloned(),
+        metrics_error,
         outputs: [
             bundle_path.clone(),
             profile_path.clone(),
@@ -740,10 +779,12 @@ fn process_inner(
         ]
         .iter()
         .filter(|p| !(cfg.macro_only && **p == bundle_path))
+        .filter(|p| metrics.is_ok() || **p != report_path)
         .map(|p: &PathBuf| p.display().to_string())
         .collect(),
     };
     write_json(&out.join("process.json"), &summary)?;
+    metrics?;
     Ok((summary, kept))
 }
 

@@ -207,9 +207,17 @@ pub fn track(
                 Error::Invalid { message, .. } => Error::Invalid {
                     what: format!("reference frames {} and {}", label(0, 0), label(1, 0)),
                     message: format!(
-                        "{message} ({} of {} points matched between the cameras)",
+                        "{message} ({} of {} points matched between the cameras){}",
                         pts.len(),
-                        np
+                        np,
+                        if 2 * pts.len() < np {
+                            "; calibration check `stereo match`: is one camera's image \
+                             mirrored or rotated (a mirror in its path, a flip on export), \
+                             are the frames from another view, or is the calibration \
+                             another rig's?"
+                        } else {
+                            ""
+                        }
                     ),
                 },
                 other => other,

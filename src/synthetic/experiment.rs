@@ -652,6 +652,12 @@ pub fn synth_experiment(
         "scale_m_per_px".into(),
         toml::Value::Float(cams.scale_m_per_px),
     );
+    if ncam == 2 {
+        e.insert(
+            "stereo_angle_deg".into(),
+            toml::Value::Float(cams.stereo_angle_deg),
+        );
+    }
     if let Some(h) = exp.thickness_m {
         e.insert("thickness_m".into(), toml::Value::Float(h));
     }

@@ -112,7 +112,8 @@ enum Command {
     /// Subset DIC of a deformed frame against a reference frame (IC-GN, ZNSSD, B-spline).
     ///
     /// Writes a CSV with header x,y,u,v,cc,status,sigma_u,sigma_v,du_dx,du_dy,dv_dx,dv_dy,iterations
-    /// (px; failed points have NaN u, v and a status saying why).
+    /// (px; failed points have NaN u, v and a status saying why), then the pixel columns again
+    /// as x_px,y_px,u_px,v_px,sigma_u_px,sigma_v_px.
     Correlate(CorrelateArgs),
     /// Stereo DIC of an experiment folder: tracking, triangulation, velocities, filtering,
     /// the macroscale profile and its shock metrics.
@@ -1061,7 +1062,12 @@ fn spline(
     let (mut value, mut rate) = (vec![0.0; t.len()], vec![0.0; t.len()]);
     let info = smooth_into(&t, &y, None, &cfg, &mut ws, &mut value, &mut rate)
         .map_err(|e| e.in_file(input))?;
-    write_csv(output, &["t", "value", "rate"], &[&t, &value, &rate])?;
+    // `rate_per_s`: `rate` under a unit-suffixed name (the value's unit per second).
+    write_csv(
+        output,
+        &["t", "value", "rate", "rate_per_s"],
+        &[&t, &value, &rate, &rate],
+    )?;
     if !quiet {
         eprintln!(
             "spline: n = {}, lambda = {:.6e}, edf = {:.3}, rss = {:.6e}{}",

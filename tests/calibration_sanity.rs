@@ -94,7 +94,10 @@ fn a_calibration_that_does_not_fit_the_frames_is_refused_naming_the_check() {
     // The right calibration passes every check, and process.json says what they measured.
     let (code, err) = process(&exp, &calib, &d.path().join("ok"), &[]);
     assert_eq!(code, 0, "{err}");
-    let checks = &json(&d.path().join("ok/process.json"))["calibration_checks"];
+    let ok = json(&d.path().join("ok/process.json"));
+    // The unit-suffixed alias of the window's λ.
+    assert_eq!(ok["window"]["lambda_m2s3"], ok["window"]["lambda"]);
+    let checks = &ok["calibration_checks"];
     let checked: Vec<&str> = checks["checked"]
         .as_array()
         .unwrap()

@@ -76,7 +76,11 @@ fn spline_writes_t_value_rate() {
         .assert()
         .success();
     let table = shockdic::io::Table::read(&output).unwrap();
-    assert_eq!(table.headers, ["t", "value", "rate"]);
+    assert_eq!(table.headers, ["t", "value", "rate", "rate_per_s"]);
+    assert_eq!(
+        table.column_f64("rate_per_s").unwrap(),
+        table.column_f64("rate").unwrap()
+    );
     let rate = table.column_f64("rate").unwrap();
     let truth = erf_profile(&t, 746.0, 3e-6, 600e-9);
     let rms = (rate

@@ -630,6 +630,18 @@ fn cli_correlate_writes_the_fixed_format() {
             (u - ut).abs() < CLI_TOL_PX && (v - vt).abs() < CLI_TOL_PX,
             "{line}"
         );
+        // The unit-suffixed aliases repeat the short columns.
+        for (short, long) in [
+            ("x", "x_px"),
+            ("y", "y_px"),
+            ("u", "u_px"),
+            ("v", "v_px"),
+            ("sigma_u", "sigma_u_px"),
+            ("sigma_v", "sigma_v_px"),
+        ] {
+            let at = |name: &str| cols.iter().position(|c| *c == name).expect(name);
+            assert_eq!(f[at(short)], f[at(long)], "{short} / {long}: {line}");
+        }
         n += 1;
     }
     // ROI 15..60 × 18..60 at step 5: 10 × 9 points.

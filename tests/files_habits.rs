@@ -667,3 +667,28 @@ fn init_writes_a_template_that_parses() {
         all
     );
 }
+
+/// Issue 19, case 6: `shockdic fit table4.csv --json | head -1` panicked on the closed pipe
+/// (exit 101). The reader closes its end before the program writes: the program ends
+/// quietly, exit 0 (or 141, killed by SIGPIPE), no panic.
+#[test]
+fn a_closed_stdout_ends_quietly() {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_shockdic"))
+        .arg("fit")
+        .arg(root.join("examples/data/table4.csv"))
+        .arg("--json")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("panicked"), "{err}");
+    assert!(
+        matches!(out.status.code(), Some(0) | Some(141) | None),
+        "{:?}: {err}",
+        out.status
+    );
+}

@@ -348,3 +348,87 @@ fn an_os_error_is_printed_once() {
     assert!(err.contains("nowhere.csv"), "{err}");
     assert_eq!(err.matches("os error").count(), 1, "{err}");
 }
+
+/// Every solver-driven scene states in its experiment.toml the Hugoniot its solver gives: the
+/// truth profile synth writes (the solver's mean free-surface velocity at the frame times)
+/// has a Us within 3 % of the stated `c0 + s·up`. A composite has no tabulated Hugoniot, so
+/// synth states the line of the matrix's slope through the solver's own (up, Us); this test
+/// measures (up, Us) again from the rendered truth at the frame times, with `shockdic
+/// metrics`. `demo.toml` (study scale, minutes of solver) takes the same path as
+/// `demo-quick.toml` and is not run here.
+#[test]
+fn solver_scenes_state_the_hugoniot_their_solver_gives() {
+    const CHEAP: [&str; 2] = ["small-solver.toml", "demo-quick.toml"];
+    const STUDY_SCALE: [&str; 1] = ["demo.toml"];
+    let d = tempfile::tempdir().unwrap();
+    let mut found = Vec::new();
+    for entry in std::fs::read_dir(repo("synthetic")).unwrap() {
+        let path = entry.unwrap().path();
+        let text = std::fs::read_to_string(&path).unwrap_or_default();
+        if path.extension().and_then(|e| e.to_str()) == Some("toml")
+            && text.contains("source = \"solver\"")
+        {
+            found.push(path.file_name().unwrap().to_string_lossy().into_owned());
+        }
+    }
+    for f in &found {
+        assert!(
+            CHEAP.contains(&f.as_str()) || STUDY_SCALE.contains(&f.as_str()),
+            "{f}: a new solver scene: add it to this test"
+        );
+    }
+    for name in CHEAP {
+        // Without its calibration views (not what is checked here).
+        let text = std::fs::read_to_string(repo("synthetic").join(name)).unwrap();
+        let mut keep = String::new();
+        let mut in_calib = false;
+        for l in text.lines() {
+            if l.starts_with('[') {
+                in_calib = l.trim() == "[calibration]";
+            }
+            if !in_calib {
+                keep += &format!("{l}\n");
+            }
+        }
+        let scene = d.path().join(name);
+        std::fs::write(&scene, keep).unwrap();
+        let exp = d.path().join(name.replace(".toml", ""));
+        bin()
+            .args(["--quiet", "synth"])
+            .arg(&scene)
+            .arg("-o")
+            .arg(&exp)
+            .assert()
+            .success();
+        let info = shockdic::pipeline::ExperimentInfo::load(&exp).unwrap();
+        let (c0, s) = (
+            info.c0
+                .unwrap_or_else(|| panic!("{name}: no c0 in experiment.toml")),
+            info.s
+                .unwrap_or_else(|| panic!("{name}: no s in experiment.toml")),
+        );
+        let out = bin()
+            .args(["--quiet", "metrics"])
+            .arg(exp.join("truth/profile.csv"))
+            .args(["--thickness", &info.thickness_m.unwrap().to_string()])
+            .args(["--rho0", &info.rho0.unwrap().to_string(), "--json"])
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        let m: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        let (us, up) = (
+            m["shock_velocity_mps"].as_f64().unwrap(),
+            m["up_mps"].as_f64().unwrap(),
+        );
+        let hugoniot = c0 + s * up;
+        eprintln!("{name}: stated c0 = {c0:.0} m/s, s = {s}; truth Us = {us:.0} m/s at up = {up:.0} m/s, Hugoniot {hugoniot:.0} m/s");
+        assert!(
+            (us / hugoniot - 1.0).abs() < 0.03,
+            "{name}: Us = {us:.0} m/s against the stated Hugoniot's {hugoniot:.0} m/s"
+        );
+    }
+}

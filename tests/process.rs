@@ -65,7 +65,11 @@ fn synth_calibrate_process_recovers_the_rendered_shock() {
         .arg(&calib)
         .arg("--fix-principal-point")
         .assert()
-        .success();
+        .success()
+        // The README tutorial's calibration (12 views up to 35°): no weak-geometry warning.
+        .stderr(predicate::str::contains("warning").not());
+    let c = json(&calib);
+    assert_eq!(c["warnings"], serde_json::json!([]), "{}", c["warnings"]);
     let out = dir.path().join("out");
     bin()
         .arg("process")
@@ -107,6 +111,19 @@ fn synth_calibrate_process_recovers_the_rendered_shock() {
     };
     assert_eq!(keys(&report), keys(&direct));
     assert_eq!(report["rise_time_s"], direct["rise_time_s"]);
+    // Issue 19, case 2: the README example's Us agrees with the Hugoniot its experiment.toml
+    // states (it gave 5,850 m/s against 3,160 m/s before its arrival was derived from it).
+    // 3 %: the scenes are held to that (tests/guards.rs).
+    let info = shockdic::pipeline::ExperimentInfo::load(&exp).unwrap();
+    let (us, up) = (
+        report["shock_velocity_mps"].as_f64().unwrap(),
+        report["up_mps"].as_f64().unwrap(),
+    );
+    let hugoniot = info.c0.unwrap() + info.s.unwrap() * up;
+    eprintln!(
+        "README example: Us {us:.0} m/s at up {up:.0} m/s; stated Hugoniot {hugoniot:.0} m/s"
+    );
+    assert!((us / hugoniot - 1.0).abs() < 0.03, "Us {us} vs {hugoniot}");
 
     let b = open_bundle(out.join("fields")).unwrap();
     let t = b.read_f64("t").unwrap();
@@ -119,6 +136,23 @@ fn synth_calibrate_process_recovers_the_rendered_shock() {
         assert_eq!(b.info(name).unwrap().shape, vec![nt, ny, nx], "{name}");
     }
     assert_eq!(b.unit("Vz").unwrap(), "m/s");
+    // Issue 19, case 7: process.json's `grid` is [nx, ny] (columns first) and the arrays
+    // are [ny, nx]; at a point-frame whose status is not ok, W and Vz are NaN (as the README
+    // says: no bridged values), and at an ok one they are finite.
+    let pj = json(&out.join("process.json"));
+    assert_eq!(pj["grid"], serde_json::json!([nx, ny]));
+    let (st, w, vz) = (
+        b.read_f64("status").unwrap(),
+        b.read_f64("W").unwrap(),
+        b.read_f64("Vz").unwrap(),
+    );
+    for ((s, w), v) in st.iter().zip(w.iter()).zip(vz.iter()) {
+        if *s == 0.0 {
+            assert!(w.is_finite() && v.is_finite());
+        } else {
+            assert!(v.is_nan(), "status {s}, Vz {v}");
+        }
+    }
 
     let (experiment, _) = Experiment::from_file(&scene, false).unwrap();
     let cfg = shockdic::metrics::MetricsConfig::new(6.89e-3, 1186.0);

@@ -275,6 +275,7 @@ pub fn calibrate_points(
     }
     pb.finish_and_clear();
     let mut file = build_file(&names, skipped, &report, &run);
+    notes.append(&mut file.notes);
     file.notes = notes;
     Ok(file)
 }
@@ -561,12 +562,34 @@ fn build_file(
             tilts.iter().cloned().fold(0.0, f64::max)
         ));
     }
+    // The correlation eigenvalue is scale-free: it says parameters are strongly correlated,
+    // not that any is poorly known. At a narrow field of view the focal length and the target
+    // distance are separated only by the views' tilts and stay correlated however many views
+    // there are (1.7° field: 7e-10 … 5e-9 with 6 to 16 views up to 40°), yet with enough
+    // tilted views each focal length is known to σ/f below `max_focal_rel_std`, and the
+    // correlated errors compensate in triangulation. Then it is a note, not a warning.
+    let focal_determined = st
+        .cameras
+        .iter()
+        .zip(&cams_std)
+        .all(|(cam, sd)| (sd.fx / cam.fx).max(sd.fy / cam.fy) <= cfg.max_focal_rel_std);
+    let mut notes = Vec::new();
     if rep.min_correlation_eigenvalue < cfg.singular_eigenvalue {
-        warnings.push(format!(
-            "weak geometry: near-singular parameters (smallest correlation eigenvalue {:.2e}, mostly {})",
+        let m = format!(
+            "near-singular parameters (smallest correlation eigenvalue {:.2e}, mostly {})",
             rep.min_correlation_eigenvalue,
             rep.weakest_direction.join(", ")
-        ));
+        );
+        if focal_determined && nv >= cfg.recommended_views && tilted >= cfg.min_tilted_views {
+            notes.push(format!(
+                "{m}: strongly correlated, but every focal length is determined to σ/f ≤ {:.1e} \
+                 (focal length and target distance are separated by the tilts alone at a narrow \
+                 field of view; their errors compensate in triangulation)",
+                cfg.max_focal_rel_std
+            ));
+        } else {
+            warnings.push(format!("weak geometry: {m}"));
+        }
     }
     for (c, (cam, sd)) in st.cameras.iter().zip(&cams_std).enumerate() {
         let rel = (sd.fx / cam.fx).max(sd.fy / cam.fy);
@@ -609,7 +632,7 @@ fn build_file(
             .filter(|&k| cfg.bundle.free_distortion[k])
             .map(|k| DISTORTION_TERMS[k].to_string())
             .collect(),
-        notes: Vec::new(),
+        notes,
     }
 }
 

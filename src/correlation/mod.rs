@@ -308,17 +308,20 @@ impl Field {
     }
 
     /// Write the field as CSV: `x,y,u,v,cc,status,sigma_u,sigma_v,du_dx,du_dy,dv_dx,dv_dy,iterations`
-    /// (x, y, u, v, sigma in px; failed points have NaN u, v).
+    /// (x, y, u, v, sigma in px; failed points have NaN u, v), then the same pixel columns
+    /// under unit-suffixed names `x_px,y_px,u_px,v_px,sigma_u_px,sigma_v_px` (the short
+    /// names are kept for existing scripts).
     pub fn write_csv(&self, path: &Path) -> Result<()> {
         crate::io::write_atomic_with(path, |w| {
             writeln!(
                 w,
-                "x,y,u,v,cc,status,sigma_u,sigma_v,du_dx,du_dy,dv_dx,dv_dy,iterations"
+                "x,y,u,v,cc,status,sigma_u,sigma_v,du_dx,du_dy,dv_dx,dv_dy,iterations,\
+                 x_px,y_px,u_px,v_px,sigma_u_px,sigma_v_px"
             )?;
             for p in &self.points {
                 writeln!(
                     w,
-                    "{},{},{},{},{},{},{},{},{},{},{},{},{}",
+                    "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
                     p.x,
                     p.y,
                     p.u,
@@ -331,7 +334,13 @@ impl Field {
                     p.du_dy,
                     p.dv_dx,
                     p.dv_dy,
-                    p.iterations
+                    p.iterations,
+                    p.x,
+                    p.y,
+                    p.u,
+                    p.v,
+                    p.sigma_u_px,
+                    p.sigma_v_px
                 )?;
             }
             Ok(())

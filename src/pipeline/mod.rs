@@ -183,6 +183,8 @@ pub struct WindowInfo {
     pub extent_m: [f64; 4],
     /// λ of the profile's spline, m²·s³.
     pub lambda: f64,
+    /// The same λ under a unit-suffixed key, m²·s³.
+    pub lambda_m2s3: f64,
 }
 
 /// What [`process`] did (also written as `OUT/process.json`).
@@ -655,6 +657,7 @@ fn process_inner(
         points_in_window: in_window.len(),
         extent_m: extent,
         lambda: pinfo.lambda,
+        lambda_m2s3: pinfo.lambda,
     };
     stage("profile", clock.elapsed().as_secs_f64(), &mut timing);
 

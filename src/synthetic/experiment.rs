@@ -97,7 +97,8 @@ pub struct Experiment {
     pub thickness_m: Option<f64>,
     /// Initial density, kg/m³.
     pub rho0_kgpm3: Option<f64>,
-    /// Hugoniot C0 and S of a homogeneous target.
+    /// Hugoniot C0 and S of the target: a homogeneous target's material, or what the solver
+    /// gives for a composite (see `composite_hugoniot`).
     pub c0_s: Option<(f64, f64)>,
     /// Whether the solver ran.
     pub solved: bool,
@@ -256,7 +257,9 @@ impl Experiment {
                     let mi = crate::solver::material::resolve(&inc.material, &sc.materials)
                         .map_err(|e| e.in_file(path))?;
                     let f = res.summary.achieved_volume_fraction;
-                    rho0 = Some((1.0 - f) * m.eos.rho0_kgpm3 + f * mi.eos.rho0_kgpm3);
+                    let r = (1.0 - f) * m.eos.rho0_kgpm3 + f * mi.eos.rho0_kgpm3;
+                    rho0 = Some(r);
+                    c0_s = composite_hugoniot(&res, sc.target.thickness_m, r, m.eos.s);
                 }
                 None => {
                     rho0 = Some(m.eos.rho0_kgpm3);
@@ -808,6 +811,28 @@ fn write_truth_fields(exp: &Experiment, truth: &Path, format: BundleFormat) -> R
         &["t", "ufs"],
         &[&exp.times, &profile],
     )
+}
+
+/// The Hugoniot a composite target's solver run gives, for its experiment.toml: the shock
+/// metrics of the solver's mean free-surface velocity (the same analysis `process` makes of
+/// a measured profile: Us = h / arrival, up = plateau / 2) give one point (up, Us); the
+/// line through it with the matrix's slope S is stated, `C0 = Us − S·up`. A composite has
+/// no tabulated Hugoniot, and the matrix's would be wrong by the inclusions' effect (the
+/// SLG beads raise Us), so the scene states what its own solver gives at this impact. None
+/// (no Hugoniot stated) when the run has no plateau to measure.
+fn composite_hugoniot(
+    res: &crate::solver::SimulationResult,
+    thickness_m: f64,
+    rho0_kgpm3: f64,
+    matrix_s: f64,
+) -> Option<(f64, f64)> {
+    let cfg = crate::metrics::MetricsConfig {
+        guards: false,
+        ..crate::metrics::MetricsConfig::new(thickness_m, rho0_kgpm3)
+    };
+    let m = crate::metrics::analyze(&res.times_s, &res.ufs_mps, &cfg).ok()?;
+    let c0 = m.shock_velocity_mps - matrix_s * m.up_mps;
+    (c0.is_finite() && c0 > 0.0).then_some((c0, matrix_s))
 }
 
 /// A `plane_wave` motion without `arrival_time_s` arrives when the target's Hugoniot says:

@@ -253,14 +253,15 @@ pub fn row(item: &BatchItem, outcome: &Result<ProcessOutcome>, wall_time_s: f64)
     match outcome {
         Err(e) => r.error = Some(error_chain(e)),
         Ok(ProcessOutcome::Stereo(s)) => {
-            let m = &s.metrics;
             r.status = BatchStatus::Ok;
             r.mode = Some(s.mode.clone());
-            r.hugoniot_ufs_mps = finite(m.hugoniot_ufs_mps);
-            r.shock_velocity_mps = finite(m.shock_velocity_mps);
-            r.rise_time_s = finite(m.rise_time_s);
-            r.strain_rate_per_s = finite(m.strain_rate_per_s);
-            r.warnings = m.warnings.clone();
+            if let Some(m) = &s.metrics {
+                r.hugoniot_ufs_mps = finite(m.hugoniot_ufs_mps);
+                r.shock_velocity_mps = finite(m.shock_velocity_mps);
+                r.rise_time_s = finite(m.rise_time_s);
+                r.strain_rate_per_s = finite(m.strain_rate_per_s);
+                r.warnings = m.warnings.clone();
+            }
         }
         Ok(ProcessOutcome::Planar(s)) => {
             r.status = BatchStatus::Ok;

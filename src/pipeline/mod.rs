@@ -272,8 +272,8 @@ pub fn run(
     }
     let calib = calib_path.ok_or_else(|| {
         Error::format(
-            expdir.join("frames").join("cam1"),
-            "a stereo experiment (frames/cam1 present) needs its calibration: give --calib calib.json (from `shockdic calibrate`)",
+            expdir.join("frames"),
+            "a stereo experiment (frames/cam1, or two camera suffixes in frames/) needs its calibration: give --calib calib.json (from `shockdic calibrate`)",
         )
     })?;
     Ok(ProcessOutcome::Stereo(Box::new(process(

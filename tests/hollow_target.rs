@@ -104,8 +104,13 @@ const ROT_DEG: f64 = 0.02;
 const RMS_PX: f64 = 0.02;
 /// JPEG blocking adds ≈ 0.02 px of centring noise at quality 90.
 const JPEG_RMS_PX: f64 = 0.05;
-/// The spacing check of a rendered (perfectly printed) target: 0.05 % RMS.
-const SPACING_RMS: f64 = 5e-4;
+/// The spacing check of a rendered (perfectly printed) target: centring noise of ≈ 0.01 px
+/// at 58 µm/px moves a 2 mm neighbour distance by ≈ √2 · 0.6 µm ≈ 0.04 % (observed
+/// 0.047–0.057 %); 0.1 % RMS is twice that.
+const SPACING_RMS: f64 = 1e-3;
+/// …and no bias: the mean over ≈ 2000 pairs averages the noise down to ≈ 0.001 %; a scale
+/// error of the calibration would show here (observed |mean| ≤ 0.0008 %).
+const SPACING_MEAN: f64 = 5e-5;
 
 fn render(
     t: &Target,
@@ -132,6 +137,7 @@ fn check(out: &CalibrationFile, rig: &StereoRig, rms_px: f64) -> Errors {
     assert!(e.rms_px < rms_px, "{e:?}");
     let sc = out.spacing_check.unwrap();
     assert!(sc.rms_rel_error < SPACING_RMS && sc.pairs > 100, "{sc:?}");
+    assert!(sc.mean_rel_error.abs() < SPACING_MEAN, "{sc:?}");
     assert_eq!(out.camera_rms_px.len(), 2);
     e
 }
@@ -142,10 +148,16 @@ fn whole_grid_calibrates() {
     let tmp = tempfile::tempdir().unwrap();
     let (t, _) = target(tmp.path(), "cols = 8\nrows = 6\n", true);
     let rig = rig(3);
-    let views = render(&t, &rig, 8, &DotsRenderConfig::default());
-    let out = calibration::calibrate(&views, &t, &CalibrationConfig::default()).unwrap();
+    let views = render(&t, &rig, 10, &DotsRenderConfig::default());
+    // A small grid in the image centre does not determine k2: fixed as `--free-dist auto`
+    // (the binary's default) does.
+    let cfg = CalibrationConfig {
+        auto_distortion: true,
+        ..Default::default()
+    };
+    let out = calibration::calibrate(&views, &t, &cfg).unwrap();
     check(&out, &rig, RMS_PX);
-    assert_eq!(out.views.len(), 8);
+    assert_eq!(out.views.len(), 10);
     // Every whole dot is numbered: 48 per image.
     assert!(out
         .views

@@ -1141,4 +1141,65 @@ mod tests {
         let e = homography(&src, &dst).unwrap();
         assert!((e - h).norm() < 1e-9);
     }
+
+    /// A hollow-marker grid of 15 × 11 dots seen through a perspective homography (truth
+    /// written here, independent of the detector), shuffled: every dot gets the index it
+    /// was generated with, whatever the rotation and mirror.
+    #[test]
+    fn hollow_numbering_follows_perspective_and_mirror() {
+        let t = Target {
+            marker_style: crate::calibration::target::MarkerStyle::Hollow,
+            spacing: 0.002,
+            dot_diameter: 0.001,
+            dark_dots: true,
+            x_marker_offset: Some(6),
+            y_marker_offset: Some(4),
+            ..Default::default()
+        };
+        for &(deg, mirror) in &[(0.0, false), (37.0, false), (-120.0, true), (200.0, true)] {
+            let r = Rotation2::new(f64::to_radians(deg));
+            let h = Matrix3::new(1.0, 0.05, 0.0, -0.03, 0.95, 0.0, 4e-4, -3e-4, 1.0);
+            let mut truth = Vec::new();
+            let mut blobs = Vec::new();
+            for j in -4..=6i64 {
+                for i in -5..=9i64 {
+                    let mut p = Vector2::new(i as f64, j as f64) * 22.0;
+                    if mirror {
+                        p.x = -p.x;
+                    }
+                    let q = h * Vector3::new(p.x, p.y, 1.0);
+                    let img = r * Vector2::new(q.x / q.z, q.y / q.z) + Vector2::new(400.0, 400.0);
+                    truth.push(([i, j], img));
+                    blobs.push(Blob {
+                        dot: Dot {
+                            centre_px: img,
+                            area_px: 80.0,
+                        },
+                        hollow: [i, j] == [0, 0] || [i, j] == [6, 0] || [i, j] == [0, 4],
+                    });
+                }
+            }
+            blobs.reverse();
+            blobs.swap(3, 70);
+            let g = number_hollow(&blobs, &t, &DetectConfig::default()).unwrap();
+            assert_eq!(g.indices.len(), truth.len(), "deg {deg}");
+            for (ij, c) in g.indices.iter().zip(&g.centres_px) {
+                let (_, tc) = truth.iter().find(|(tij, _)| tij == ij).unwrap();
+                assert!((c - tc).norm() < 1e-9, "deg {deg} mirror {mirror}: {ij:?}");
+            }
+            assert_eq!(g.mirrored, mirror, "deg {deg}");
+        }
+        // Without its markers the view is refused, saying why.
+        let none: Vec<Blob> = (0..30)
+            .map(|k| Blob {
+                dot: Dot {
+                    centre_px: Vector2::new((k % 6) as f64 * 20.0, (k / 6) as f64 * 20.0),
+                    area_px: 80.0,
+                },
+                hollow: false,
+            })
+            .collect();
+        let e = number_hollow(&none, &t, &DetectConfig::default()).unwrap_err();
+        assert!(e.contains("found 0 hollow marker"), "{e}");
+    }
 }

@@ -344,4 +344,23 @@ mod tests {
         t.validate().unwrap();
         assert_eq!(t.symmetries().len(), 8);
     }
+
+    #[test]
+    fn hollow_target_loads_and_is_checked() {
+        let p = Path::new(env!("CARGO_MANIFEST_DIR")).join("calib/targets/hollow-7mm.toml");
+        let t = Target::load(&p).unwrap();
+        assert!(t.is_hollow());
+        assert_eq!(t.marker_offsets(), (9, 5));
+        assert_eq!(t.spacing, 0.007);
+        assert_eq!(t.hollow_marker_diameters(), (0.0035, 0.00175));
+        let text = "marker_style = \"hollow\"\nspacing = 0.002\ndot_diameter = 0.001\n\
+                    dark_dots = true\nx_marker_offset = 4\ny_marker_offset = 4\n";
+        let t: Target = toml::from_str(text).unwrap();
+        assert!(
+            t.validate().is_err(),
+            "equal offsets leave x and y indistinguishable"
+        );
+        let t: Target = toml::from_str(&text.replace("y_marker_offset = 4", "")).unwrap();
+        assert!(t.validate().is_err(), "an offset is missing");
+    }
 }

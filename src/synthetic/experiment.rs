@@ -619,6 +619,9 @@ pub fn synth_experiment(
             noise_sigma: cams.noise_rel,
             bit_depth: cams.bit_depth,
             seed: cal.seed,
+            light_gradient: cal
+                .light_gradient
+                .unwrap_or(DotsRenderConfig::default().light_gradient),
             ..DotsRenderConfig::default()
         };
         let pb = bar(opts.show_progress, 1, "calibration");

@@ -40,6 +40,9 @@
 //! target = "calib/targets/grid-9x9-2mm.toml"   # relative to the scene file
 //! views = 20
 //! max_tilt_deg = 35.0
+//! # light_gradient = 0.1   # optional: light change across the views (uneven illumination)
+//! # a hollow-marker target (marker_style = "hollow") is drawn as an endless plate running
+//! # off every view, or as its cols × rows grid centred on the markers' L when given.
 //! seed = 1
 //!
 //! [motion]
@@ -182,6 +185,10 @@ pub struct CalibrationSection {
     /// Seed of the poses.
     #[serde(default)]
     pub seed: u64,
+    /// Relative change of the light from the left to the right edge of the calibration
+    /// views (uneven illumination; default 0.1).
+    #[serde(default)]
+    pub light_gradient: Option<f64>,
 }
 
 fn default_tilt() -> f64 {
@@ -349,6 +356,13 @@ impl RenderScene {
                 "calibration.max_tilt_deg",
                 format!("must be in [0, 80), got {}", cal.max_tilt_deg),
             )?;
+            if let Some(g) = cal.light_gradient {
+                check(
+                    g.is_finite() && g.abs() < 1.0,
+                    "calibration.light_gradient",
+                    format!("must be in (-1, 1) (a relative change), got {g}"),
+                )?;
+            }
         }
         check(
             self.motion.source != "solver" || self.impact.is_some(),

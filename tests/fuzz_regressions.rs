@@ -78,12 +78,14 @@ fn the_reference_target_parses() {
 }
 
 /// rows × cols overflowing usize (2^33 × 2^31): the marker list was indexed out of bounds
-/// (a panic); a grid of 10^6 × 10^6 dots exhausted memory.
+/// (a panic in `marker_set`); grids of 10^6 × 10^6 and 10^4 × 10^4 dots exhausted memory
+/// (both replayed on the fuzz target built before the fix).
 #[test]
 fn a_target_too_large_to_hold_is_refused() {
     for (rows, cols) in [
         ("8589934592", "2147483648"),
         ("1000000", "1000000"),
+        ("10000", "10000"),
         ("3", "1001"),
     ] {
         let text = target(rows, cols, "[[0, 0], [0, 2], [2, 0]]");

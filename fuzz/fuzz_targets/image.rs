@@ -1,5 +1,6 @@
 //! Image readers: any bytes as a frame file. `read_frame` and `FrameStack` take paths, so the
-//! bytes go to a file in a per-process temporary folder (on /dev/shm where it exists).
+//! bytes go to a per-process file on /dev/shm (or in the temporary folder), removed after
+//! each input.
 #![no_main]
 
 use std::path::PathBuf;
@@ -11,17 +12,15 @@ use shockdic::io::{read_frame, FrameStack};
 /// Frames decoded from one stack at most (each decode re-reads the file).
 const MAX_FRAMES: usize = 4;
 
+/// The scratch folder: /dev/shm where it exists (a RAM disk), else the temporary folder.
 fn scratch() -> &'static PathBuf {
     static DIR: OnceLock<PathBuf> = OnceLock::new();
     DIR.get_or_init(|| {
-        let base = if std::path::Path::new("/dev/shm").is_dir() {
+        if std::path::Path::new("/dev/shm").is_dir() {
             PathBuf::from("/dev/shm")
         } else {
             std::env::temp_dir()
-        };
-        let dir = base.join(format!("shockdic-fuzz-image-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).expect("scratch folder");
-        dir
+        }
     })
 }
 
@@ -31,7 +30,8 @@ fuzz_target!(|data: &[u8]| {
         return;
     };
     let ext = ["tif", "tiff", "png", "jpg", "bmp"][usize::from(pick) % 5];
-    let path = scratch().join(format!("frame.{ext}"));
+    // One file per process (libFuzzer's fork mode runs several), removed after each input.
+    let path = scratch().join(format!("shockdic-fuzz-image-{}.{ext}", std::process::id()));
     std::fs::write(&path, bytes).expect("write scratch file");
     let _ = read_frame(&path);
     if let Ok(stack) = FrameStack::open(&path) {
@@ -42,4 +42,5 @@ fuzz_target!(|data: &[u8]| {
             let _ = frame;
         }
     }
+    let _ = std::fs::remove_file(&path);
 });

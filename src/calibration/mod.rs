@@ -580,7 +580,18 @@ fn build_file(
             rep.min_correlation_eigenvalue,
             rep.weakest_direction.join(", ")
         );
-        if focal_determined && nv >= cfg.recommended_views && tilted >= cfg.min_tilted_views {
+        // Only the focal length – distance combination (view and stereo translations and
+        // rotations); one with the principal point or a distortion term is a real weakness.
+        let scale_like = rep.min_correlation_eigenvalue > 0.0
+            && rep.weakest_direction.iter().all(|n| {
+                let p = n.rsplit('.').next().unwrap_or("");
+                matches!(p, "tx" | "ty" | "tz" | "rx" | "ry" | "rz" | "fx" | "fy")
+            });
+        if scale_like
+            && focal_determined
+            && nv >= cfg.recommended_views
+            && tilted >= cfg.min_tilted_views
+        {
             notes.push(format!(
                 "{m}: strongly correlated, but every focal length is determined to σ/f ≤ {:.1e} \
                  (focal length and target distance are separated by the tilts alone at a narrow \

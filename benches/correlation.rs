@@ -1,6 +1,7 @@
 //! Throughput of the correlation engine: subset 21 px, step 1 px, on a 400×250 rendered pair,
 //! with 1 and 2 threads. Criterion reports points/s (the "elements" throughput); the iterations
-//! per point and the valid fraction are printed once.
+//! per point and the valid fraction are printed once. A second group times the 1 %-noise
+//! subpixel pair (`correlate_400x250_noise1pct_subset21_step1`).
 
 use std::hint::black_box;
 
@@ -40,6 +41,36 @@ fn bench(c: &mut Criterion) {
         }
     }
     let mut g = c.benchmark_group("correlate_400x250_subset21_step1");
+    g.throughput(Throughput::Elements(points as u64));
+    g.sample_size(10);
+    for threads in [1usize, 2] {
+        cfg.threads = threads;
+        g.bench_function(format!("threads_{threads}"), |b| {
+            b.iter(|| black_box(correlate(&reference, &deformed, &cfg).expect("correlate")))
+        });
+    }
+    g.finish();
+    noisy(c);
+}
+
+/// The pair timed against OpenCorr (BENCHMARKS.md) at 1 % noise: a (0.3, 0.7) px translation,
+/// σ = 2.55 grey levels (1 % of 255) in both frames, as `examples/correlation_pair.rs` renders it.
+fn noisy(c: &mut Criterion) {
+    let (w, h) = (400, 250);
+    let pat = SpecklePattern::new(w, h, &SpeckleConfig::default()).expect("pattern");
+    let mut reference = pat.render_translated(w, h, 0.0, 0.0);
+    let mut deformed = pat.render_translated(w, h, 0.3, 0.7);
+    add_noise(&mut reference, 2.55, 11);
+    add_noise(&mut deformed, 2.55, 12);
+    let mut cfg = CorrelationConfig::default();
+    let probe = correlate(&reference, &deformed, &cfg).expect("correlate");
+    let points = probe.points.len();
+    eprintln!(
+        "correlation bench, 1 % noise: {points} points, {:.2} % valid, {:.3} IC-GN iterations per valid point",
+        100.0 * probe.valid_count() as f64 / points as f64,
+        probe.mean_iterations()
+    );
+    let mut g = c.benchmark_group("correlate_400x250_noise1pct_subset21_step1");
     g.throughput(Throughput::Elements(points as u64));
     g.sample_size(10);
     for threads in [1usize, 2] {

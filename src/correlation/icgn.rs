@@ -40,7 +40,23 @@ pub struct IcgnSettings {
     /// The warped subset must keep this distance from the outer pixel centres, px (0 allows
     /// it to reach the pixel edges, half a pixel beyond).
     pub border_px: f64,
+    /// Give up early (status `LowCorrelation`) on a subset whose ZNCC stays below this: from
+    /// the [`GIVE_UP_AFTER`]-th iteration on, when it is below and rose by less than
+    /// [`GIVE_UP_RISE`] in the last iteration, or from the [`GIVE_UP_ALWAYS`]-th on, when it
+    /// is still below. `−∞` never gives up.
+    pub give_up_cc: f64,
 }
+
+/// The iteration from which a subset whose ZNCC stalls below [`IcgnSettings::give_up_cc`] is
+/// abandoned. A subset that will match rises fast: from a neighbour's warp (within 0.1 px)
+/// or an FFT-CC guess (within ~0.5 px) its ZNCC is near its final value after two or three
+/// updates; decorrelated subsets (a new pattern, a crack, smoke) had run to the iteration
+/// cap, 41 % of all iterations on a frame with 12 % such points.
+pub const GIVE_UP_AFTER: u32 = 4;
+/// A rise of the ZNCC in one iteration below which a subset under the threshold has stalled.
+pub const GIVE_UP_RISE: f64 = 0.01;
+/// From this iteration on a subset still under the ZNCC threshold is abandoned, rising or not.
+pub const GIVE_UP_ALWAYS: u32 = 10;
 
 /// The result of one IC-GN solve.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -153,7 +169,18 @@ pub fn solve<I: Interpolator>(
         }
         let dg = dg2.sqrt();
         // Σ(f − f̄) = 0 exactly, so Σ(f − f̄)(g − ḡ) = Σ(f − f̄) g.
+        let cc_prev = out.cc;
         out.cc = zncc(sfg, rs.delta_f, dg);
+        let itn = it as u32;
+        let rise = out.cc - cc_prev;
+        if out.cc < settings.give_up_cc
+            && ((itn >= GIVE_UP_AFTER && (rise.is_nan() || rise < GIVE_UP_RISE))
+                || itn >= GIVE_UP_ALWAYS)
+        {
+            out.status = PointStatus::LowCorrelation;
+            out.warp = warp;
+            return out;
+        }
         let k = rs.delta_f / dg;
         // Σ J̃ᵀ r with J̃ the projected steepest-descent images: Σ Jᵀ r − (1 − ZNCC) A.
         let mut grad = [0.0f64; 6];

@@ -827,6 +827,7 @@ fn make_context<'a>(
             max_iterations: cfg.max_iterations,
             max_excursion_px: (cfg.subset_px / 2) as f64,
             border_px: cfg.border_px as f64,
+            give_up_cc: cfg.min_cc,
         },
         min_cc: cfg.min_cc,
         min_texture: cfg.min_texture_snr * sigma * sigma,

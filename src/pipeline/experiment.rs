@@ -108,7 +108,7 @@ impl ExperimentInfo {
             }
         }
         if let Some(s) = &info.cam_suffix {
-            crate::io::layout::check_suffixes(s).map_err(|e| e.in_file(&path))?;
+            crate::io::layout::check_suffixes(s).map_err(|e| e.in_file(path))?;
         }
         for (name, v) in [
             ("thickness_m", info.thickness_m),

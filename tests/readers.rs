@@ -922,3 +922,68 @@ fn process_reads_a_one_folder_layout_with_camera_suffixes() {
         .stderr(predicate::str::contains("f0004L.tif"))
         .stderr(predicate::str::contains("no partner for camera 1"));
 }
+
+/// Re-save every frame of `exp/frames/cam{c}/` with `save(image, path_without_extension)`,
+/// removing the TIFF.
+fn convert_frames(exp: &Path, save: impl Fn(&image::DynamicImage, &Path)) {
+    for c in 0..2 {
+        let cam = exp.join(format!("frames/cam{c}"));
+        for e in std::fs::read_dir(&cam).unwrap() {
+            let p = e.unwrap().path();
+            let img = image::open(&p).unwrap();
+            save(&img, &p.with_extension(""));
+            std::fs::remove_file(&p).unwrap();
+        }
+    }
+}
+
+#[test]
+fn process_reads_png_and_jpeg_frames() {
+    let dir = tempfile::tempdir().unwrap();
+    let exp = dir.path().join("exp");
+    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("synthetic/extreme/img-reference.toml");
+    bin()
+        .args(["--quiet", "synth"])
+        .arg(&scene)
+        .arg("-o")
+        .arg(&exp)
+        .assert()
+        .success();
+    let calib = exp.join("truth/calib.json");
+    let ufs = |out: &str| {
+        bin()
+            .args(["--quiet", "process"])
+            .arg(&exp)
+            .arg("--calib")
+            .arg(&calib)
+            .args(["--step", "4", "--stereo-search", "24", "--macro-only", "-o"])
+            .arg(dir.path().join(out))
+            .assert()
+            .success();
+        json(&dir.path().join(out).join("report.json"))["hugoniot_ufs_mps"]
+            .as_f64()
+            .unwrap()
+    };
+    let tiff = ufs("tiff");
+    assert!(tiff.is_finite());
+    // 16-bit grey PNG is lossless but has no tag for a 10-bit depth: the levels are scaled
+    // to the full 16-bit range (× 64), as a camera program exporting 16-bit PNG does. ZNCC
+    // does not see a scale, so the plateau is the same to rounding.
+    convert_frames(&exp, |img, p| {
+        let mut g = img.to_luma16();
+        g.pixels_mut().for_each(|v| v.0[0] *= 64);
+        g.save(p.with_extension("png")).unwrap();
+    });
+    let png = ufs("png");
+    assert!((png / tiff - 1.0).abs() < 1e-6, "{png} against {tiff}");
+    // JPEG at quality 95 holds 8-bit levels with blocking errors of about one level, small
+    // against the frames' 1 % noise: the plateau moves by far less than 1 %.
+    convert_frames(&exp, |img, p| {
+        let file = std::fs::File::create(p.with_extension("jpg")).unwrap();
+        let enc = image::codecs::jpeg::JpegEncoder::new_with_quality(file, 95);
+        img.to_luma8().write_with_encoder(enc).unwrap();
+    });
+    let jpeg = ufs("jpeg");
+    println!("plateau: TIFF {tiff} m/s, PNG {png} m/s, JPEG {jpeg} m/s");
+    assert!((jpeg / tiff - 1.0).abs() < 0.01, "{jpeg} against {tiff}");
+}

@@ -983,7 +983,7 @@ pub fn read_views_in(
             return Err(Error::format(
                 dir.join(format!("cam{c}")),
                 format!(
-                    "{} .tif files but cam0 has {}; views are paired by sorted file name",
+                    "{} views but cam0 has {}; views are paired by sorted file name",
                     st.len(),
                     stacks[0].len()
                 ),

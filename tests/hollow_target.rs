@@ -89,17 +89,18 @@ fn errors(out: &CalibrationFile, rig: &StereoRig) -> Errors {
     }
 }
 
-// Today's tolerances of the filled grid on the moderate rig (tests/calibration.rs), with
-// what this rig's half resolution costs: each pixel is twice as large, so the angular and
-// relative errors of the same sub-pixel centring are twice as large.
-/// fx within 2 × 3e-4.
-const FX_REL: f64 = 6e-4;
-/// Principal point within 2 × 0.5 px of a half-size image… in its own pixels: 0.5 px.
-const PP_PX: f64 = 1.0;
-/// |T| within 2 × 3e-4.
-const T_REL: f64 = 6e-4;
-/// Relative rotation within 2 × 0.01°.
-const ROT_DEG: f64 = 0.02;
+// Today's tolerances of the filled grid on the moderate rig (tests/calibration.rs), as they
+// are, although this rig has half its resolution (each pixel twice as large).
+/// fx within 3e-4.
+const FX_REL: f64 = 3e-4;
+/// Principal point within 0.5 px.
+const PP_PX: f64 = 0.5;
+/// |T| within 3e-4.
+const T_REL: f64 = 3e-4;
+/// Relative rotation within 0.01° from 10 views or more (the moderate rig's 12)…
+const ROT_DEG: f64 = 0.01;
+/// …and within 0.015° from 8 views, as today's mirrored set of 8 views.
+const ROT_DEG_8_VIEWS: f64 = 0.015;
 /// RMS reprojection: 1 % noise on 17 px dots, as the filled grid's 0.02 px.
 const RMS_PX: f64 = 0.02;
 /// JPEG blocking adds ≈ 0.02 px of centring noise at quality 90.
@@ -133,7 +134,12 @@ fn check(out: &CalibrationFile, rig: &StereoRig, rms_px: f64) -> Errors {
         assert!(e.pp_px[c] < PP_PX, "cam{c}: {e:?}");
     }
     assert!(e.t_rel.abs() < T_REL, "{e:?}");
-    assert!(e.rot_deg < ROT_DEG, "{e:?}");
+    let rot = if out.views.len() >= 10 {
+        ROT_DEG
+    } else {
+        ROT_DEG_8_VIEWS
+    };
+    assert!(e.rot_deg < rot, "{e:?}");
     assert!(e.rms_px < rms_px, "{e:?}");
     let sc = out.spacing_check.unwrap();
     assert!(sc.rms_rel_error < SPACING_RMS && sc.pairs > 100, "{sc:?}");
@@ -142,11 +148,12 @@ fn check(out: &CalibrationFile, rig: &StereoRig, rms_px: f64) -> Errors {
     e
 }
 
-/// A printed 8 × 6 grid wholly in view.
+/// A printed 10 × 7 grid wholly in view, filling most of the field as a calibration grid
+/// should.
 #[test]
 fn whole_grid_calibrates() {
     let tmp = tempfile::tempdir().unwrap();
-    let (t, _) = target(tmp.path(), "cols = 8\nrows = 6\n", true);
+    let (t, _) = target(tmp.path(), "cols = 10\nrows = 7\n", true);
     let rig = rig(3);
     let views = render(&t, &rig, 10, &DotsRenderConfig::default());
     // A small grid in the image centre does not determine k2: fixed as `--free-dist auto`
@@ -158,11 +165,11 @@ fn whole_grid_calibrates() {
     let out = calibration::calibrate(&views, &t, &cfg).unwrap();
     check(&out, &rig, RMS_PX);
     assert_eq!(out.views.len(), 10);
-    // Every whole dot is numbered: 48 per image.
+    // Every whole dot is numbered: 70 per image.
     assert!(out
         .views
         .iter()
-        .all(|v| v.dots.iter().all(|d| d.len() == 48)));
+        .all(|v| v.dots.iter().all(|d| d.len() == 70)));
 }
 
 /// The plate fills every view (the grid runs off every edge), the light falls by half

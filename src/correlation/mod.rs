@@ -46,7 +46,7 @@ use initial::{FftCc, Tile};
 use interp::{BSpline3, Bilinear, Interpolator};
 pub use shape::{ShapeFunction, Warp};
 pub use status::PointStatus;
-use subset::{ReferenceImage, ReferenceSubset};
+use subset::{MomentGrid, MomentTable, ReferenceImage, ReferenceSubset};
 
 /// Which interpolation model of the deformed frame IC-GN samples.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -402,6 +402,7 @@ struct Grid {
 /// Everything a worker needs to solve points of one frame pair.
 pub(crate) struct Context<'a> {
     reference: &'a ReferenceImage,
+    moments: &'a MomentTable,
     deformed: &'a Frame,
     def: &'a dyn SolvePoints,
     grid: Grid,
@@ -498,10 +499,11 @@ impl Context<'_> {
     /// Load grid point `(gi, gj)`'s reference subset into the scratch.
     fn load(&self, gi: usize, gj: usize, sc: &mut Scratch) -> std::result::Result<(), PointStatus> {
         let (cx, cy) = self.centre(gi, gj);
-        sc.rs.load(self.reference, cx, cy)?;
-        if sc.rs.texture < self.min_texture {
+        let m = self.moments.get(gi, gj)?;
+        if m.texture < self.min_texture {
             return Err(PointStatus::LowTexture);
         }
+        sc.rs.load_with(self.reference, cx, cy, m);
         Ok(())
     }
 
@@ -648,6 +650,7 @@ fn make_grid(reference: &Frame, cfg: &CorrelationConfig) -> Result<Grid> {
 pub struct PreparedReference {
     frame: Frame,
     image: ReferenceImage,
+    moments: MomentCache,
     sigma: f64,
     interpolation: Interpolation,
     mask: Option<Vec<bool>>,
@@ -687,6 +690,7 @@ impl PreparedReference {
         Ok(PreparedReference {
             frame: reference.clone(),
             image,
+            moments: MomentCache::default(),
             sigma,
             interpolation: cfg.interpolation,
             mask: cfg.mask.clone(),
@@ -708,6 +712,33 @@ impl PreparedReference {
         Ok(())
     }
 
+    /// The reference subsets' moments for `grid` and `cfg`'s subset, computed on first use
+    /// and kept for the next call with the same grid.
+    fn moments(&self, grid: &Grid, cfg: &CorrelationConfig) -> std::sync::Arc<MomentTable> {
+        let key = MomentGrid {
+            x0: grid.x0,
+            y0: grid.y0,
+            nx: grid.nx,
+            ny: grid.ny,
+            step: grid.step,
+            size: cfg.subset_px,
+            shape: cfg.shape,
+        };
+        let mut slot = self
+            .moments
+            .0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        match slot.as_ref() {
+            Some(t) if t.grid == key => t.clone(),
+            _ => {
+                let t = std::sync::Arc::new(MomentTable::new(&self.image, key));
+                *slot = Some(t.clone());
+                t
+            }
+        }
+    }
+
     /// The reference frame.
     pub fn frame(&self) -> &Frame {
         &self.frame
@@ -716,6 +747,21 @@ impl PreparedReference {
     /// The image noise σ used for the texture test, grey levels.
     pub fn noise_sigma(&self) -> f64 {
         self.sigma
+    }
+}
+
+/// The last moment table of a [`PreparedReference`] (shared by its clones' first use).
+#[derive(Debug, Default)]
+struct MomentCache(std::sync::Mutex<Option<std::sync::Arc<MomentTable>>>);
+
+impl Clone for MomentCache {
+    fn clone(&self) -> Self {
+        let t = self
+            .0
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+            .clone();
+        MomentCache(std::sync::Mutex::new(t))
     }
 }
 
@@ -802,7 +848,8 @@ fn run_prepared(
     }
     let sigma = prepared.sigma;
     let work = |def: &dyn SolvePoints, refimg: &ReferenceImage| -> Result<Field> {
-        let ctx = make_context(refimg, deformed, def, grid, cfg, sigma, previous);
+        let moments = prepared.moments(&grid, cfg);
+        let ctx = make_context(refimg, &moments, deformed, def, grid, cfg, sigma, previous);
         let seeded = seeded_pass(&ctx, cfg, previous);
         finish_grid(&ctx, cfg, seeded)
     };
@@ -813,8 +860,10 @@ fn run_prepared(
     crate::with_threads(cfg.threads, go)?
 }
 
+#[allow(clippy::too_many_arguments)]
 fn make_context<'a>(
     refimg: &'a ReferenceImage,
+    moments: &'a MomentTable,
     deformed: &'a Frame,
     def: &'a dyn SolvePoints,
     grid: Grid,
@@ -824,6 +873,7 @@ fn make_context<'a>(
 ) -> Context<'a> {
     Context {
         reference: refimg,
+        moments,
         deformed,
         def,
         grid,
@@ -952,8 +1002,27 @@ pub fn correlate_prepared_pair(
     let sigma = reference.sigma;
     let work = |d0: &dyn SolvePoints, d1: &dyn SolvePoints| -> Result<[Field; 2]> {
         let img = &reference.image;
-        let c0 = make_context(img, deformed[0], d0, grid, cfg, sigma, Some(previous[0]));
-        let c1 = make_context(img, deformed[1], d1, grid, cfg, sigma, Some(previous[1]));
+        let mom = reference.moments(&grid, cfg);
+        let c0 = make_context(
+            img,
+            &mom,
+            deformed[0],
+            d0,
+            grid,
+            cfg,
+            sigma,
+            Some(previous[0]),
+        );
+        let c1 = make_context(
+            img,
+            &mom,
+            deformed[1],
+            d1,
+            grid,
+            cfg,
+            sigma,
+            Some(previous[1]),
+        );
         let [s0, s1] = seeded_pass_pair([&c0, &c1], cfg, previous);
         Ok([finish_grid(&c0, cfg, s0)?, finish_grid(&c1, cfg, s1)?])
     };

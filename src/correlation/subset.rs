@@ -279,12 +279,103 @@ impl ReferenceSubset {
                 mp[5] += r0 * eta * eta;
             }
         }
-        self.n_eff = sum_w;
-        self.f_mean = fm;
-        self.delta_f = df2.sqrt();
-        self.a = a;
-        self.s = s;
-        self.texture = m[0][0].min(m[2][0]) / sum_w;
+        let mom = SubsetMoments::from_sums(sum_w, fm, df2, a, s, m, self.shape)?;
+        self.set_moments(&mom);
+        Ok(())
+    }
+
+    /// Load the subset centred on `(cx, cy)` with its moments taken from a [`MomentTable`]
+    /// (computed for this reference image and subset size): only the per-pixel values are
+    /// copied. Same statuses as [`ReferenceSubset::load`].
+    #[allow(clippy::needless_range_loop)]
+    pub(crate) fn load_with(
+        &mut self,
+        img: &ReferenceImage,
+        cx: usize,
+        cy: usize,
+        mom: &SubsetMoments,
+    ) {
+        let (size, half) = (self.size, self.half);
+        self.cx = cx;
+        self.cy = cy;
+        let w = img.width;
+        let fm = mom.f_mean as f32;
+        for r in 0..size {
+            let src = (cy + r - half) * w + cx - half;
+            let o = r * size;
+            let frow = &img.f[src..src + size];
+            let gxr = &img.gx[src..src + size];
+            let gyr = &img.gy[src..src + size];
+            match &img.weight {
+                Some(m) => {
+                    let wr = &m[src..src + size];
+                    for k in 0..size {
+                        let wk = wr[k];
+                        self.w[o + k] = wk;
+                        self.fcw[o + k] = wk * (frow[k] - fm);
+                        self.gxw[o + k] = wk * gxr[k];
+                        self.gyw[o + k] = wk * gyr[k];
+                    }
+                }
+                None => {
+                    self.w[o..o + size].fill(1.0);
+                    for k in 0..size {
+                        self.fcw[o + k] = frow[k] - fm;
+                    }
+                    self.gxw[o..o + size].copy_from_slice(gxr);
+                    self.gyw[o..o + size].copy_from_slice(gyr);
+                }
+            }
+        }
+        self.set_moments(mom);
+    }
+
+    fn set_moments(&mut self, m: &SubsetMoments) {
+        self.n_eff = m.n_eff;
+        self.f_mean = m.f_mean;
+        self.delta_f = m.delta_f;
+        self.a = m.a;
+        self.s = m.s;
+        self.hinv = m.hinv;
+        self.texture = m.texture;
+    }
+}
+
+/// What IC-GN needs of one reference subset besides its pixels: the sums over it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct SubsetMoments {
+    pub n_eff: f64,
+    pub f_mean: f64,
+    pub delta_f: f64,
+    pub a: [f64; 6],
+    pub s: [f64; 6],
+    pub hinv: [[f64; 6]; 6],
+    pub texture: f64,
+}
+
+impl SubsetMoments {
+    /// From the subset's sums: `n = Σw`, the mean `f̄`, `Δf² = Σw(f − f̄)²`, `a = Σ J(f − f̄)`,
+    /// `s = Σ J` and the 18 gradient moments `m[p][k]` (`p ∈ {xx, xy, yy}`,
+    /// `k ∈ {1, ξ, η, ξ², ξη, η²}`): the ZNSSD Hessian and its inverse.
+    #[allow(clippy::needless_range_loop)]
+    fn from_sums(
+        sum_w: f64,
+        fm: f64,
+        df2: f64,
+        a: [f64; 6],
+        s: [f64; 6],
+        m: [[f64; 6]; 3],
+        shape: ShapeFunction,
+    ) -> Result<Self, PointStatus> {
+        let mut out = SubsetMoments {
+            n_eff: sum_w,
+            f_mean: fm,
+            delta_f: df2.max(0.0).sqrt(),
+            a,
+            s,
+            hinv: [[0.0; 6]; 6],
+            texture: m[0][0].min(m[2][0]) / sum_w,
+        };
         // H from the moments: block (a, b) of J = [g_a·(1, ξ, η)] has entries Σ g_a g_b φ_i φ_j.
         let block = |mm: &[f64; 6]| -> [[f64; 3]; 3] {
             [
@@ -308,7 +399,6 @@ impl ReferenceSubset {
         // contrast), H̃ = H − S Sᵀ/n − A Aᵀ/Δf². Without the projection the steps are too short
         // along directions that change the subset's mean or contrast, and small noisy subsets
         // creep for dozens of iterations.
-        let df2 = self.delta_f * self.delta_f;
         if df2.is_nan() || df2 <= 0.0 {
             return Err(PointStatus::LowTexture);
         }
@@ -317,28 +407,185 @@ impl ReferenceSubset {
                 h[i][j] -= s[i] * s[j] / sum_w + a[i] * a[j] / df2;
             }
         }
-        if self.shape == ShapeFunction::Translation {
+        if shape == ShapeFunction::Translation {
             // The translation block (u, v) = indices 0 and 3.
             let (a, b, d) = (h[0][0], h[0][3], h[3][3]);
             let det = a * d - b * b;
             if det.is_nan() || det <= 1e-12 * a.abs().max(d.abs()).powi(2) {
                 return Err(PointStatus::LowTexture);
             }
-            let mut inv = [[0.0f64; 6]; 6];
-            inv[0][0] = d / det;
-            inv[0][3] = -b / det;
-            inv[3][0] = -b / det;
-            inv[3][3] = a / det;
-            self.hinv = inv;
-            return Ok(());
+            out.hinv[0][0] = d / det;
+            out.hinv[0][3] = -b / det;
+            out.hinv[3][0] = -b / det;
+            out.hinv[3][3] = a / det;
+            return Ok(out);
         }
-        match invert_spd6(&h) {
-            Some(inv) => {
-                self.hinv = inv;
-                Ok(())
+        out.hinv = invert_spd6(&h).ok_or(PointStatus::LowTexture)?;
+        Ok(out)
+    }
+}
+
+/// The grid a [`MomentTable`] covers: centres `x0 + i·step`, `y0 + j·step`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub(crate) struct MomentGrid {
+    pub x0: usize,
+    pub y0: usize,
+    pub nx: usize,
+    pub ny: usize,
+    pub step: usize,
+    pub size: usize,
+    pub shape: ShapeFunction,
+}
+
+/// The [`SubsetMoments`] of every point of a grid, computed once per reference frame (a
+/// sequence correlated against one reference reuses it for every frame and both cameras).
+///
+/// Every sum `Σ q(x, y) ξ^m η^n` over a subset (`ξ = x − c_x`, `η = y − c_y`) is separable:
+/// first the column sums `C_n(x) = Σ_η q(x, c_y + η) η^n` of one grid row, shared by all its
+/// points, then `Σ_ξ ξ^m C_n(c_x + ξ)` per point. With the 10 products
+/// `w, wf, wf², wf·f_x, wf·f_y, w·f_x, w·f_y, w·f_x², w·f_x f_y, w·f_y²` this is 20 column sums
+/// and 33 window sums of `size` terms each, ≈ 1,100 multiply–adds a point at a 1 px step
+/// instead of ≈ 30 per subset pixel (13,000 at 21 px). All in `f64`, about the subset centre
+/// (no large coordinates, so nothing cancels beyond the `f̄` subtraction).
+#[derive(Debug, Clone)]
+pub(crate) struct MomentTable {
+    pub grid: MomentGrid,
+    entries: Vec<Result<SubsetMoments, PointStatus>>,
+}
+
+/// Column-sum slots: the 10 products at `η⁰`, then 7 at `η¹`, then 3 at `η²`.
+const NQ: usize = 20;
+
+impl MomentTable {
+    /// Compute the table for `grid` over `img` (in parallel over grid rows).
+    pub(crate) fn new(img: &ReferenceImage, grid: MomentGrid) -> Self {
+        use rayon::prelude::*;
+        let rows: Vec<Vec<Result<SubsetMoments, PointStatus>>> = (0..grid.ny)
+            .into_par_iter()
+            .map(|gj| Self::row(img, &grid, grid.y0 + gj * grid.step))
+            .collect();
+        MomentTable {
+            grid,
+            entries: rows.into_iter().flatten().collect(),
+        }
+    }
+
+    /// The moments of grid point `(gi, gj)`, or why its subset cannot be used.
+    pub(crate) fn get(&self, gi: usize, gj: usize) -> Result<&SubsetMoments, PointStatus> {
+        match &self.entries[gj * self.grid.nx + gi] {
+            Ok(m) => Ok(m),
+            Err(st) => Err(*st),
+        }
+    }
+
+    #[allow(clippy::needless_range_loop)]
+    fn row(
+        img: &ReferenceImage,
+        g: &MomentGrid,
+        cy: usize,
+    ) -> Vec<Result<SubsetMoments, PointStatus>> {
+        let half = g.size / 2;
+        let (w, h) = (img.width, img.height);
+        let mut out = vec![Err(PointStatus::OutOfBounds); g.nx];
+        if cy < half || cy + half >= h || w < g.size {
+            return out;
+        }
+        // Columns every in-bounds subset of this row touches.
+        let xa = g.x0.saturating_sub(half);
+        let xb = (g.x0 + (g.nx - 1) * g.step + half).min(w - 1);
+        let ncol = xb + 1 - xa;
+        let mut col = vec![0.0f64; ncol * NQ];
+        for r in 0..g.size {
+            let eta = r as f64 - half as f64;
+            let e2 = eta * eta;
+            let y = cy + r - half;
+            let o = y * w;
+            for c in 0..ncol {
+                let k = o + xa + c;
+                let wk = img.weight.as_ref().map_or(1.0, |m| m[k] as f64);
+                let (f, gx, gy) = (img.f[k] as f64, img.gx[k] as f64, img.gy[k] as f64);
+                let wf = wk * f;
+                let wgx = wk * gx;
+                let wgy = wk * gy;
+                let q = [
+                    wk,
+                    wf,
+                    wf * f,
+                    wf * gx,
+                    wf * gy,
+                    wgx,
+                    wgy,
+                    wgx * gx,
+                    wgx * gy,
+                    wgy * gy,
+                ];
+                let cs = &mut col[c * NQ..(c + 1) * NQ];
+                for i in 0..10 {
+                    cs[i] += q[i];
+                }
+                for i in 0..7 {
+                    cs[10 + i] += eta * q[3 + i];
+                }
+                for i in 0..3 {
+                    cs[17 + i] += e2 * q[7 + i];
+                }
             }
-            None => Err(PointStatus::LowTexture),
         }
+        for (gi, slot) in out.iter_mut().enumerate() {
+            let cx = g.x0 + gi * g.step;
+            if cx < half || cx + half >= w {
+                continue;
+            }
+            if !img.usable(cx, cy) {
+                *slot = Err(PointStatus::Masked);
+                continue;
+            }
+            // t[i][m]: Σ_ξ ξ^m C_i(c_x + ξ), m = 0, 1, 2.
+            let mut t = [[0.0f64; 3]; NQ];
+            for xi in 0..g.size {
+                let d = xi as f64 - half as f64;
+                let c = cx + xi - half - xa;
+                let cs = &col[c * NQ..(c + 1) * NQ];
+                for i in 0..NQ {
+                    t[i][0] += cs[i];
+                    t[i][1] += d * cs[i];
+                    t[i][2] += d * d * cs[i];
+                }
+            }
+            let sum_w = t[0][0];
+            if sum_w < 7.0 {
+                *slot = Err(PointStatus::LowTexture);
+                continue;
+            }
+            let fm = t[1][0] / sum_w;
+            let df2 = t[2][0] - sum_w * fm * fm;
+            // Products 3..6 (wf·f_x, wf·f_y, w·f_x, w·f_y): η-weighted sums in slots 10..13.
+            let lin = |i: usize| [t[i][0], t[i][1], t[10 + i - 3][0]];
+            let (fgx, fgy, sgx, sgy) = (lin(3), lin(4), lin(5), lin(6));
+            let mut a = [0.0f64; 6];
+            let mut s = [0.0f64; 6];
+            for k in 0..3 {
+                a[k] = fgx[k] - fm * sgx[k];
+                a[3 + k] = fgy[k] - fm * sgy[k];
+                s[k] = sgx[k];
+                s[3 + k] = sgy[k];
+            }
+            // Gradient products 7..9: {1, ξ, η, ξ², ξη, η²}.
+            let mut m = [[0.0f64; 6]; 3];
+            for (p, mp) in m.iter_mut().enumerate() {
+                let i = 7 + p;
+                *mp = [
+                    t[i][0],
+                    t[i][1],
+                    t[10 + i - 3][0],
+                    t[i][2],
+                    t[10 + i - 3][1],
+                    t[17 + p][0],
+                ];
+            }
+            *slot = SubsetMoments::from_sums(sum_w, fm, df2, a, s, m, g.shape);
+        }
+        out
     }
 }
 
@@ -397,6 +644,103 @@ pub(crate) fn invert_spd6(a: &[[f64; 6]; 6]) -> Option<[[f64; 6]; 6]> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The separable moment table gives what the direct per-subset load computes (which sums
+    /// the subset pixel by pixel), with and without a mask, for every status.
+    #[test]
+    fn moment_table_matches_the_direct_load() {
+        use crate::correlation::interp::BSpline3;
+        let (w, h) = (47, 39);
+        let mut fr = Frame::zeros(w, h, 16);
+        for j in 0..h {
+            for i in 0..w {
+                let (x, y) = (i as f64, j as f64);
+                let v = 400.0
+                    + 120.0 * (0.9 * x + 0.2 * y).sin() * (0.7 * y - 0.3 * x).cos()
+                    + 60.0 * (1.7 * x * 0.31 + 2.3 * y * 0.17).sin()
+                    + if j > 30 && i < 12 {
+                        0.0
+                    } else {
+                        30.0 * ((i * 7 + j * 13) % 5) as f64
+                    };
+                fr.data[j * w + i] = v as f32;
+            }
+        }
+        let interp = BSpline3::new(&fr);
+        // A masked corner and a masked column.
+        let mask: Vec<bool> = (0..w * h)
+            .map(|k| !((k % w < 9 && k / w < 9) || k % w == 30))
+            .collect();
+        for (mask, shape) in [
+            (None, ShapeFunction::Affine),
+            (Some(&mask[..]), ShapeFunction::Affine),
+            (Some(&mask[..]), ShapeFunction::Translation),
+        ] {
+            let img = ReferenceImage::new(&fr, &interp, mask);
+            let size = 11;
+            let grid = MomentGrid {
+                x0: 3,
+                y0: 2,
+                nx: 21,
+                ny: 18,
+                step: 2,
+                size,
+                shape,
+            };
+            let table = MomentTable::new(&img, grid);
+            let mut rs = ReferenceSubset::with_shape(size, shape);
+            let mut other = ReferenceSubset::with_shape(size, shape);
+            let mut statuses = std::collections::BTreeSet::new();
+            for gj in 0..grid.ny {
+                for gi in 0..grid.nx {
+                    let (cx, cy) = (grid.x0 + gi * grid.step, grid.y0 + gj * grid.step);
+                    let direct = rs.load(&img, cx, cy);
+                    let tab = table.get(gi, gj);
+                    statuses.insert(format!("{:?}", direct.err()));
+                    match (direct, tab) {
+                        (Err(a), Err(b)) => assert_eq!(a, b, "({cx},{cy})"),
+                        (Ok(()), Ok(m)) => {
+                            other.load_with(&img, cx, cy, m);
+                            let close = |a: f64, b: f64, scale: f64| {
+                                assert!(
+                                    (a - b).abs() <= 2e-5 * scale,
+                                    "({cx},{cy}): {a} vs {b} (scale {scale})"
+                                )
+                            };
+                            close(rs.n_eff, other.n_eff, rs.n_eff);
+                            close(rs.f_mean, other.f_mean, rs.f_mean);
+                            close(rs.delta_f, other.delta_f, rs.delta_f);
+                            close(rs.texture, other.texture, rs.texture);
+                            let an = rs.a.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                            let sn = rs.s.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                            for k in 0..6 {
+                                close(rs.a[k], other.a[k], an);
+                                close(rs.s[k], other.s[k], sn);
+                            }
+                            let hn = rs.hinv.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+                            for (r0, r1) in rs.hinv.iter().zip(&other.hinv) {
+                                for (a, b) in r0.iter().zip(r1) {
+                                    close(*a, *b, hn);
+                                }
+                            }
+                            for k in 0..size * size {
+                                assert!((rs.w[k] - other.w[k]).abs() == 0.0);
+                                assert!((rs.fcw[k] - other.fcw[k]).abs() < 1e-3);
+                                assert_eq!(rs.gxw[k], other.gxw[k]);
+                                assert_eq!(rs.gyw[k], other.gyw[k]);
+                            }
+                        }
+                        (a, b) => panic!("({cx},{cy}): direct {a:?}, table {:?}", b.err()),
+                    }
+                }
+            }
+            // The grid reaches the frame's edges, the masked corner and column.
+            assert!(statuses.contains("None") && statuses.contains("Some(OutOfBounds)"));
+            if mask.is_some() {
+                assert!(statuses.contains("Some(Masked)"), "{statuses:?}");
+            }
+        }
+    }
 
     #[test]
     #[allow(clippy::needless_range_loop)]

@@ -85,7 +85,6 @@ pub fn solve<I: Interpolator>(
     settings: &IcgnSettings,
     line: &mut [f32],
 ) -> IcgnOutcome {
-    let size = rs.size;
     let half = rs.half as f64;
     let (cx, cy) = (rs.cx as f64, rs.cy as f64);
     // The model is defined over the pixel areas, half a pixel beyond the outer centres.
@@ -96,8 +95,7 @@ pub fn solve<I: Interpolator>(
     };
     let xmax = def.width() as f64 - 1.0 - lo;
     let ymax = def.height() as f64 - 1.0 - lo;
-    let fm = rs.f_mean as f32;
-    let line = &mut line[..size];
+    let pix = rs.pixels();
     let mut warp = guess;
     let mut out = IcgnOutcome {
         warp,
@@ -120,45 +118,9 @@ pub fn solve<I: Interpolator>(
                 return out;
             }
         }
-        let mut s1 = 0.0f64;
-        let mut s2 = 0.0f64;
-        let mut sfg = 0.0f64;
-        let mut b = [0.0f64; 6];
-        for r in 0..size {
-            let eta = r as f64 - half;
-            let x0 = cx + m[0][2] - m[0][0] * half + m[0][1] * eta;
-            let y0 = cy + m[1][2] - m[1][0] * half + m[1][1] * eta;
-            def.sample_line(x0, y0, m[0][0], m[1][0], line);
-            let o = r * size;
-            let wr = &rs.w[o..o + size];
-            let fr = &rs.fcw[o..o + size];
-            let gxr = &rs.gxw[o..o + size];
-            let gyr = &rs.gyw[o..o + size];
-            let xi = &rs.xi[..size];
-            let mut acc = [0.0f32; 7];
-            for k in 0..size {
-                let g = line[k] - fm;
-                let wg = wr[k] * g;
-                let tx = gxr[k] * g;
-                let ty = gyr[k] * g;
-                acc[0] += wg;
-                acc[1] += wg * g;
-                acc[2] += fr[k] * g;
-                acc[3] += tx;
-                acc[4] += tx * xi[k];
-                acc[5] += ty;
-                acc[6] += ty * xi[k];
-            }
-            s1 += acc[0] as f64;
-            s2 += acc[1] as f64;
-            sfg += acc[2] as f64;
-            b[0] += acc[3] as f64;
-            b[1] += acc[4] as f64;
-            b[2] += acc[3] as f64 * eta;
-            b[3] += acc[5] as f64;
-            b[4] += acc[6] as f64;
-            b[5] += acc[5] as f64 * eta;
-        }
+        let sums = def.subset_sums(&pix, (cx, cy), &m, line);
+        let (s1, s2, sfg) = (sums[0], sums[1], sums[2]);
+        let b = [sums[3], sums[4], sums[5], sums[6], sums[7], sums[8]];
         let n = rs.n_eff;
         let gm = s1 / n;
         let dg2 = s2 - n * gm * gm;

@@ -11,7 +11,7 @@
 //!
 //! Masked pixels get weight 0: the sums run over the unmasked part of the square only.
 
-use super::interp::Interpolator;
+use super::interp::{Interpolator, SubsetPixels};
 use super::shape::ShapeFunction;
 use super::status::PointStatus;
 use crate::io::Frame;
@@ -120,6 +120,11 @@ pub struct ReferenceSubset {
     pub(crate) gyw: Vec<f32>,
     /// Offsets `ξ` of one row, `−half … half`.
     pub(crate) xi: Vec<f32>,
+    /// Whether `w` holds all ones (set by an unmasked [`ReferenceSubset::load_with`]).
+    w_ones: bool,
+    /// Offsets `ξ` and `η` of every pixel (row-major, as the pixel values).
+    pub(crate) xi_all: Vec<f32>,
+    pub(crate) eta_all: Vec<f32>,
     /// Number of (unmasked) pixels.
     pub n_eff: f64,
     /// Mean reference grey level `f̄`.
@@ -159,6 +164,9 @@ impl ReferenceSubset {
             gxw: vec![0.0; n],
             gyw: vec![0.0; n],
             xi: (0..size).map(|k| k as f32 - half as f32).collect(),
+            w_ones: false,
+            xi_all: (0..n).map(|k| (k % size) as f32 - half as f32).collect(),
+            eta_all: (0..n).map(|k| (k / size) as f32 - half as f32).collect(),
             n_eff: 0.0,
             f_mean: 0.0,
             delta_f: 0.0,
@@ -185,6 +193,7 @@ impl ReferenceSubset {
         self.cx = cx;
         self.cy = cy;
         let w = img.width;
+        self.w_ones = false;
         // Pass 1: weights and the mean.
         let mut sum_w = 0.0f64;
         let mut sum_f = 0.0f64;
@@ -308,6 +317,7 @@ impl ReferenceSubset {
             let gyr = &img.gy[src..src + size];
             match &img.weight {
                 Some(m) => {
+                    self.w_ones = false;
                     let wr = &m[src..src + size];
                     for k in 0..size {
                         let wk = wr[k];
@@ -318,16 +328,40 @@ impl ReferenceSubset {
                     }
                 }
                 None => {
-                    self.w[o..o + size].fill(1.0);
-                    for k in 0..size {
-                        self.fcw[o + k] = frow[k] - fm;
+                    // Unmasked: the weights are all 1, written once per buffer.
+                    if !self.w_ones {
+                        self.w.fill(1.0);
+                        self.w_ones = true;
                     }
-                    self.gxw[o..o + size].copy_from_slice(gxr);
-                    self.gyw[o..o + size].copy_from_slice(gyr);
+                    let (fcw, gxw, gyw) = (
+                        &mut self.fcw[o..o + size],
+                        &mut self.gxw[o..o + size],
+                        &mut self.gyw[o..o + size],
+                    );
+                    for (d, &f) in fcw.iter_mut().zip(frow) {
+                        *d = f - fm;
+                    }
+                    gxw.copy_from_slice(gxr);
+                    gyw.copy_from_slice(gyr);
                 }
             }
         }
         self.set_moments(mom);
+    }
+
+    /// The pixels IC-GN reads, as one flat view.
+    pub(crate) fn pixels(&self) -> SubsetPixels<'_> {
+        SubsetPixels {
+            size: self.size,
+            w: &self.w,
+            fcw: &self.fcw,
+            gx: &self.gxw,
+            gy: &self.gyw,
+            xi_row: &self.xi,
+            xi: &self.xi_all,
+            eta: &self.eta_all,
+            f_mean: self.f_mean as f32,
+        }
     }
 
     fn set_moments(&mut self, m: &SubsetMoments) {

@@ -15,7 +15,7 @@
 //! Tong 2013 (doi:10.1007/s11340-013-9717-6, §2.3). A sample then reads 16 contiguous `f32` and
 //! costs two Horner schemes; the table (64 bytes per pixel) is built once per deformed frame.
 
-use super::Interpolator;
+use super::{subset_sums_portable, Interpolator, SubsetPixels, SubsetSums};
 use crate::io::Frame;
 
 /// Pad on every side of the coefficient array (the kernel reaches one node left and two right).
@@ -28,6 +28,8 @@ pub struct BSpline3 {
     height: usize,
     /// Cells per row: `width + 1` (cell `ci` spans `x ∈ [ci − 1, ci)`).
     cells_x: usize,
+    /// Evaluate IC-GN rows with AVX2/FMA ([`row_sums_avx2`]); set when the processor has them.
+    simd: bool,
     /// 16 polynomial coefficients per cell, `a[q·4 + p]` of `t_y^q t_x^p`.
     lut: Vec<f32>,
 }
@@ -41,8 +43,15 @@ const BASIS: [[f64; 4]; 4] = [
 ];
 
 impl BSpline3 {
-    /// Prefilter a frame into B-spline coefficients.
+    /// Prefilter a frame into B-spline coefficients. IC-GN rows run on AVX2/FMA when the
+    /// processor has them.
     pub fn new(frame: &Frame) -> Self {
+        Self::with_simd(frame, simd_available())
+    }
+
+    /// As [`BSpline3::new`], choosing the IC-GN row kernel: `simd = false` forces the portable
+    /// one (`true` falls back to it on processors without AVX2/FMA).
+    pub fn with_simd(frame: &Frame, simd: bool) -> Self {
         let (w, h) = (frame.width, frame.height);
         let mut c: Vec<f64> = frame.data.iter().map(|&v| v as f64).collect();
         let mut line = vec![0.0; w.max(h)];
@@ -103,6 +112,7 @@ impl BSpline3 {
             width: w,
             height: h,
             cells_x,
+            simd: simd && simd_available(),
             lut,
         }
     }
@@ -140,6 +150,161 @@ fn eval(a: &[f32; 16], tx: f32, ty: f32) -> f32 {
         v[p] = a[p] + ty * (a[4 + p] + ty * (a[8 + p] + ty * a[12 + p]));
     }
     v[0] + tx * (v[1] + tx * (v[2] + tx * v[3]))
+}
+
+/// Whether this processor runs [`BSpline3::row_sums_avx2`].
+fn simd_available() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        crate::solver::lanes::avx2_fma()
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+impl BSpline3 {
+    /// [`Interpolator::subset_sums`] four pixels at a time in 128-bit lanes with FMA (the
+    /// 128-bit form runs at full rate on every AVX2 processor, also where 256-bit operations
+    /// are split in two), over the subset as one flat sequence (no per-row set-up or tail).
+    ///
+    /// The warped centre is split into cell and offset in `f64`; the offsets of the pixels
+    /// from it, `m₀₀ξ + m₀₁η`, `m₁₀ξ + m₁₁η` (≤ 25 px), in `f32` (error < 4e-6 px). Each
+    /// sample is the portable path's Horner scheme — in `t_y` on its cell's four rows of
+    /// coefficients (four loads), then, after a 4 × 4 transpose, in `t_x` across the four
+    /// samples — with fused multiply–adds, so the value agrees to `f32` rounding. The nine
+    /// sums run in four `f32` lanes, flushed to `f64` every 64 pixels (as the portable path
+    /// flushes every row). The last `n mod 4` pixels are a final block overlapping the
+    /// previous one, its repeated lanes masked. Table offsets are clamped into the table, so
+    /// no position can read outside it.
+    ///
+    /// # Safety
+    /// The processor must have AVX2 and FMA.
+    #[target_feature(enable = "avx2,fma")]
+    unsafe fn subset_sums_avx2(
+        &self,
+        pix: &SubsetPixels<'_>,
+        centre: (f64, f64),
+        m: &[[f64; 3]; 2],
+    ) -> SubsetSums {
+        use std::arch::x86_64::*;
+        let n = pix.size * pix.size;
+        assert!(
+            n >= 4
+                && pix.w.len() >= n
+                && pix.fcw.len() >= n
+                && pix.gx.len() >= n
+                && pix.gy.len() >= n
+                && pix.xi.len() >= n
+                && pix.eta.len() >= n
+        );
+        let lut = self.lut.as_ptr();
+        // Cell (ci, cj) holds x + 1 ∈ [ci, ci + 1).
+        let (xs, ys) = (centre.0 + m[0][2] + 1.0, centre.1 + m[1][2] + 1.0);
+        let (cx0, cy0) = (xs.floor(), ys.floor());
+        let base = (cy0 * self.cells_x as f64 + cx0) * 16.0;
+        let vbase = _mm_set1_epi32(base.clamp(0.0, i32::MAX as f64) as i32);
+        let fx0 = _mm_set1_ps((xs - cx0) as f32);
+        let fy0 = _mm_set1_ps((ys - cy0) as f32);
+        let (m00, m01) = (_mm_set1_ps(m[0][0] as f32), _mm_set1_ps(m[0][1] as f32));
+        let (m10, m11) = (_mm_set1_ps(m[1][0] as f32), _mm_set1_ps(m[1][1] as f32));
+        let stride = _mm_set1_epi32(self.cells_x as i32);
+        let max_off = _mm_set1_epi32((self.lut.len() - 16) as i32);
+        let zero_i = _mm_setzero_si128();
+        let fm = _mm_set1_ps(pix.f_mean);
+        let mut acc = [_mm_setzero_ps(); 9];
+        let mut total = [0.0f64; 9];
+        let flush = |acc: &mut [__m128; 9], total: &mut [f64; 9]| {
+            for (t, a) in total.iter_mut().zip(acc.iter_mut()) {
+                let mut l = [0.0f32; 4];
+                _mm_storeu_ps(l.as_mut_ptr(), *a);
+                *t += ((l[0] + l[1]) + (l[2] + l[3])) as f64;
+                *a = _mm_setzero_ps();
+            }
+        };
+        let (w, fcw, gx, gy) = (
+            pix.w.as_ptr(),
+            pix.fcw.as_ptr(),
+            pix.gx.as_ptr(),
+            pix.gy.as_ptr(),
+        );
+        let (xi, eta) = (pix.xi.as_ptr(), pix.eta.as_ptr());
+        let mut k = 0usize;
+        let mut blocks = 0u32;
+        loop {
+            // The last block overlaps the previous one; its first lanes are masked.
+            let (at, mask) = if k + 4 <= n {
+                (k, _mm_castsi128_ps(_mm_set1_epi32(-1)))
+            } else if k < n {
+                let skip = (k + 4 - n) as i32;
+                let lane = _mm_set_epi32(3, 2, 1, 0);
+                (
+                    n - 4,
+                    _mm_castsi128_ps(_mm_cmpgt_epi32(lane, _mm_set1_epi32(skip - 1))),
+                )
+            } else {
+                break;
+            };
+            let vxi = _mm_loadu_ps(xi.add(at));
+            let veta = _mm_loadu_ps(eta.add(at));
+            let px = _mm_fmadd_ps(vxi, m00, _mm_fmadd_ps(veta, m01, fx0));
+            let py = _mm_fmadd_ps(vxi, m10, _mm_fmadd_ps(veta, m11, fy0));
+            let flx = _mm_floor_ps(px);
+            let fly = _mm_floor_ps(py);
+            let tx = _mm_sub_ps(px, flx);
+            let ty = _mm_sub_ps(py, fly);
+            let di = _mm_cvtps_epi32(flx);
+            let dj = _mm_cvtps_epi32(fly);
+            let rel = _mm_slli_epi32(_mm_add_epi32(_mm_mullo_epi32(dj, stride), di), 4);
+            let cell = _mm_min_epi32(_mm_max_epi32(_mm_add_epi32(vbase, rel), zero_i), max_off);
+            let mut off = [0i32; 4];
+            _mm_storeu_si128(off.as_mut_ptr().cast(), cell);
+            // Horner in t_y over the cell's rows: v_s[p] = Σ_q a_qp t_y^q.
+            let horner_y = |o: i32, t: __m128| -> __m128 {
+                let p = lut.add(o as usize);
+                let v = _mm_loadu_ps(p.add(12));
+                let v = _mm_fmadd_ps(v, t, _mm_loadu_ps(p.add(8)));
+                let v = _mm_fmadd_ps(v, t, _mm_loadu_ps(p.add(4)));
+                _mm_fmadd_ps(v, t, _mm_loadu_ps(p))
+            };
+            let v0 = horner_y(off[0], _mm_shuffle_ps::<0x00>(ty, ty));
+            let v1 = horner_y(off[1], _mm_shuffle_ps::<0x55>(ty, ty));
+            let v2 = horner_y(off[2], _mm_shuffle_ps::<0xAA>(ty, ty));
+            let v3 = horner_y(off[3], _mm_shuffle_ps::<0xFF>(ty, ty));
+            // Transpose: c_p = [v_0p, v_1p, v_2p, v_3p], then Horner in t_x.
+            let t0 = _mm_unpacklo_ps(v0, v1);
+            let t1 = _mm_unpacklo_ps(v2, v3);
+            let t2 = _mm_unpackhi_ps(v0, v1);
+            let t3 = _mm_unpackhi_ps(v2, v3);
+            let c0 = _mm_movelh_ps(t0, t1);
+            let c1 = _mm_movehl_ps(t1, t0);
+            let c2 = _mm_movelh_ps(t2, t3);
+            let c3 = _mm_movehl_ps(t3, t2);
+            let v = _mm_fmadd_ps(_mm_fmadd_ps(_mm_fmadd_ps(c3, tx, c2), tx, c1), tx, c0);
+            let g = _mm_and_ps(_mm_sub_ps(v, fm), mask);
+            let wg = _mm_mul_ps(_mm_loadu_ps(w.add(at)), g);
+            let tgx = _mm_mul_ps(_mm_loadu_ps(gx.add(at)), g);
+            let tgy = _mm_mul_ps(_mm_loadu_ps(gy.add(at)), g);
+            acc[0] = _mm_add_ps(acc[0], wg);
+            acc[1] = _mm_fmadd_ps(wg, g, acc[1]);
+            acc[2] = _mm_fmadd_ps(_mm_loadu_ps(fcw.add(at)), g, acc[2]);
+            acc[3] = _mm_add_ps(acc[3], tgx);
+            acc[4] = _mm_fmadd_ps(tgx, vxi, acc[4]);
+            acc[5] = _mm_fmadd_ps(tgx, veta, acc[5]);
+            acc[6] = _mm_add_ps(acc[6], tgy);
+            acc[7] = _mm_fmadd_ps(tgy, vxi, acc[7]);
+            acc[8] = _mm_fmadd_ps(tgy, veta, acc[8]);
+            k += 4;
+            blocks += 1;
+            if blocks % 16 == 0 {
+                flush(&mut acc, &mut total);
+            }
+        }
+        flush(&mut acc, &mut total);
+        total
+    }
 }
 
 /// Whole-sample mirror index into `0..n`.
@@ -221,6 +386,21 @@ impl Interpolator for BSpline3 {
             let (a, tx, ty) = self.cell(x0 + t * dx, y0 + t * dy);
             *o = eval(&a, tx, ty);
         }
+    }
+
+    fn subset_sums(
+        &self,
+        pix: &SubsetPixels<'_>,
+        centre: (f64, f64),
+        m: &[[f64; 3]; 2],
+        line: &mut [f32],
+    ) -> SubsetSums {
+        #[cfg(target_arch = "x86_64")]
+        if self.simd {
+            // SAFETY: `simd` is only set when the processor has AVX2 and FMA.
+            return unsafe { self.subset_sums_avx2(pix, centre, m) };
+        }
+        subset_sums_portable(self, pix, centre, m, line)
     }
 
     fn gradient_at_node(&self, i: usize, j: usize) -> [f32; 2] {
@@ -317,6 +497,171 @@ mod tests {
             b.sample_line(x, y, 0.37, -0.11, &mut out);
             proptest::prop_assert!((out[1] - b.value(x + 0.37, y - 0.11)).abs() < 1e-4);
         }
+    }
+
+    /// A textured frame for the SIMD tests: a sum of oblique waves, grey levels 100–900.
+    fn texture(w: usize, h: usize, shift: (f64, f64)) -> Frame {
+        frame(w, h, |x, y| {
+            let (x, y) = (x - shift.0, y - shift.1);
+            500.0
+                + 150.0 * (0.83 * x + 0.31 * y).sin()
+                + 120.0 * (0.47 * x - 0.91 * y + 1.0).cos()
+                + 90.0 * (1.37 * x + 1.11 * y).sin() * (0.29 * y).cos()
+        })
+    }
+
+    /// The AVX2/FMA kernel gives the portable sums within their `f32` rounding: sample and
+    /// accumulation order differ, so each sum may differ by a few ulps of its terms'
+    /// magnitude (≤ 64 terms per `f32` partial sum, ε = 6e-8: bound 1e-5 of Σ|term|). Subsets
+    /// of 7 … 33 px (every remainder of size² mod 4), any affine warp within the IC-GN limits,
+    /// reaching the frame's edges, with masked pixels.
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn simd_sums_match_the_portable_sums() {
+        use crate::correlation::interp::subset_sums_portable;
+        if !simd_available() {
+            eprintln!("no AVX2/FMA on this processor: the SIMD path is not exercised");
+            return;
+        }
+        let (fw, fh) = (72usize, 60usize);
+        let fr = texture(fw, fh, (0.0, 0.0));
+        let simd = BSpline3::with_simd(&fr, true);
+        let port = BSpline3::with_simd(&fr, false);
+        assert!(simd.simd && !port.simd);
+        let mut rng = 12345u64;
+        let mut uni = || {
+            rng = rng
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
+            (rng >> 11) as f64 / (1u64 << 53) as f64
+        };
+        let mut line = vec![0.0f32; 40];
+        let mut checked = 0;
+        for size in (7..=33usize).step_by(2) {
+            let n = size * size;
+            let half = (size / 2) as f64;
+            for _ in 0..30 {
+                let m = [
+                    [1.0 + 0.1 * (uni() - 0.5), 0.1 * (uni() - 0.5), 0.0],
+                    [0.1 * (uni() - 0.5), 1.0 + 0.1 * (uni() - 0.5), 0.0],
+                ];
+                let reach = 1.2 * half + 0.5;
+                let cx = -0.5 + reach + uni() * (fw as f64 - 2.0 * reach);
+                let cy = -0.5 + reach + uni() * (fh as f64 - 2.0 * reach);
+                let w: Vec<f32> = (0..n).map(|k| if k % 9 == 4 { 0.0 } else { 1.0 }).collect();
+                let mut rnd = |s: f64| -> Vec<f32> {
+                    (0..n).map(|k| w[k] * (s * (uni() - 0.5)) as f32).collect()
+                };
+                let (fcw, gx, gy) = (rnd(200.0), rnd(150.0), rnd(150.0));
+                let xi_row: Vec<f32> = (0..size).map(|k| k as f32 - half as f32).collect();
+                let xi: Vec<f32> = (0..n).map(|k| xi_row[k % size]).collect();
+                let eta: Vec<f32> = (0..n).map(|k| xi_row[k / size]).collect();
+                let pix = SubsetPixels {
+                    size,
+                    w: &w,
+                    fcw: &fcw,
+                    gx: &gx,
+                    gy: &gy,
+                    xi_row: &xi_row,
+                    xi: &xi,
+                    eta: &eta,
+                    f_mean: 480.0,
+                };
+                let a = simd.subset_sums(&pix, (cx, cy), &m, &mut line);
+                let b = subset_sums_portable(&port, &pix, (cx, cy), &m, &mut line);
+                // Σ|term| of each sum, from samples of the model.
+                let mut mag = [0.0f64; 9];
+                for k in 0..n {
+                    let (x, e) = (xi[k] as f64, eta[k] as f64);
+                    let sx = cx + m[0][0] * x + m[0][1] * e;
+                    let sy = cy + m[1][0] * x + m[1][1] * e;
+                    let g = (port.value(sx, sy) as f64 - 480.0).abs();
+                    let (wk, f, tx, ty) = (
+                        w[k] as f64,
+                        fcw[k].abs() as f64,
+                        (gx[k] as f64).abs() * g,
+                        (gy[k] as f64).abs() * g,
+                    );
+                    let t = [
+                        wk * g,
+                        wk * g * g,
+                        f * g,
+                        tx,
+                        tx * x.abs(),
+                        tx * e.abs(),
+                        ty,
+                        ty * x.abs(),
+                        ty * e.abs(),
+                    ];
+                    for (mm, v) in mag.iter_mut().zip(t) {
+                        *mm += v;
+                    }
+                }
+                for i in 0..9 {
+                    assert!(
+                        (a[i] - b[i]).abs() <= 1e-5 * mag[i] + 1e-6,
+                        "size {size}, sum {i}: simd {} portable {} (Σ|term| {})",
+                        a[i],
+                        b[i],
+                        mag[i]
+                    );
+                }
+                checked += 1;
+            }
+        }
+        assert_eq!(checked, 14 * 30);
+    }
+
+    /// Whole IC-GN solves on the SIMD and the portable model converge to the same warp: within
+    /// 2e-5 px (the solves stop at updates below 1e-4 px here, so the two paths' rounding
+    /// differences only move the stopping point along a converging sequence).
+    #[test]
+    #[cfg(target_arch = "x86_64")]
+    fn simd_and_portable_solves_agree() {
+        use crate::correlation::icgn::{solve, IcgnSettings};
+        use crate::correlation::shape::Warp;
+        use crate::correlation::subset::{ReferenceImage, ReferenceSubset};
+        if !simd_available() {
+            eprintln!("no AVX2/FMA on this processor: the SIMD path is not exercised");
+            return;
+        }
+        let (u, v) = (0.37, -0.61);
+        let reference = texture(80, 64, (0.0, 0.0));
+        let deformed = texture(80, 64, (u, v));
+        let img = ReferenceImage::new(&reference, &BSpline3::new(&reference), None);
+        let simd = BSpline3::with_simd(&deformed, true);
+        let port = BSpline3::with_simd(&deformed, false);
+        let settings = IcgnSettings {
+            convergence_px: 1e-4,
+            max_iterations: 30,
+            max_excursion_px: 8.0,
+            border_px: 2.0,
+            give_up_cc: f64::NEG_INFINITY,
+        };
+        let mut rs = ReferenceSubset::new(21);
+        let mut line = vec![0.0f32; 21];
+        let mut n = 0;
+        for cy in (14..50).step_by(5) {
+            for cx in (14..66).step_by(5) {
+                rs.load(&img, cx, cy).expect("textured subset");
+                let g = Warp::translation(0.0, 0.0);
+                let a = solve(&rs, &simd, g, &settings, &mut line);
+                let b = solve(&rs, &port, g, &settings, &mut line);
+                assert_eq!(a.status, b.status);
+                for k in 0..6 {
+                    assert!(
+                        (a.warp.p[k] - b.warp.p[k]).abs() < 2e-5,
+                        "({cx},{cy}) p[{k}]: {} vs {}",
+                        a.warp.p[k],
+                        b.warp.p[k]
+                    );
+                }
+                assert!((a.warp.p[0] - u).abs() < 2e-3 && (a.warp.p[3] - v).abs() < 2e-3);
+                assert!((a.cc - b.cc).abs() < 1e-6);
+                n += 1;
+            }
+        }
+        assert!(n > 80);
     }
 
     #[test]

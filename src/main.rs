@@ -114,7 +114,8 @@ enum Command {
     ///
     /// Writes a CSV with header x,y,u,v,cc,status,sigma_u,sigma_v,du_dx,du_dy,dv_dx,dv_dy,iterations
     /// (px; failed points have NaN u, v and a status saying why), then the pixel columns again
-    /// as x_px,y_px,u_px,v_px,sigma_u_px,sigma_v_px.
+    /// as x_px,y_px,u_px,v_px,sigma_u_px,sigma_v_px. `-o field.npy` writes the same first 13
+    /// columns as one NumPy structured array of shape (ny, nx), status as integer codes.
     Correlate(CorrelateArgs),
     /// Stereo DIC of an experiment folder: tracking, triangulation, velocities, filtering,
     /// the macroscale profile and its shock metrics.
@@ -374,7 +375,8 @@ struct CorrelateArgs {
     /// Largest allowed epipolar distance with --calib, px.
     #[arg(long, default_value_t = 0.5)]
     epipolar_px: f64,
-    /// Output CSV.
+    /// Output field: .csv (text), .npy (NumPy structured array) or .h5 (built with the
+    /// hdf5 feature), chosen by the extension.
     #[arg(short = 'o', long = "output")]
     output: PathBuf,
 }
@@ -384,6 +386,8 @@ fn correlate(a: CorrelateArgs, quiet: bool) -> anyhow::Result<()> {
     let mut inputs = vec![a.reference.as_path(), a.deformed.as_path()];
     inputs.extend(a.calib.as_deref());
     refuse_overwrite(&a.output, &inputs)?;
+    // A bad output name fails before the correlation runs.
+    shockdic::correlation::FieldFormat::from_path(&a.output)?;
     let reference = shockdic::io::read_frame(&a.reference)?;
     let deformed = shockdic::io::read_frame(&a.deformed)?;
     let roi = a
@@ -444,7 +448,7 @@ fn correlate(a: CorrelateArgs, quiet: bool) -> anyhow::Result<()> {
             );
         }
     }
-    field.write_csv(&a.output)?;
+    field.write(&a.output)?;
     if !quiet {
         let n = field.points.len();
         eprintln!(

@@ -29,12 +29,10 @@ pub mod epipolar;
 pub mod icgn;
 pub mod initial;
 pub mod interp;
+pub mod output;
 pub mod shape;
 pub mod status;
 pub mod subset;
-
-use std::io::Write;
-use std::path::Path;
 
 use rayon::prelude::*;
 
@@ -44,6 +42,7 @@ use crate::{Error, Result};
 pub use icgn::{IcgnOutcome, IcgnSettings};
 use initial::{FftCc, Tile};
 use interp::{BSpline3, Bilinear, Interpolator};
+pub use output::FieldFormat;
 pub use shape::{ShapeFunction, Warp};
 pub use status::PointStatus;
 use subset::{ReferenceImage, ReferenceSubset};
@@ -305,46 +304,6 @@ impl Field {
             return None;
         }
         self.points.get(j * self.nx + i)
-    }
-
-    /// Write the field as CSV: `x,y,u,v,cc,status,sigma_u,sigma_v,du_dx,du_dy,dv_dx,dv_dy,iterations`
-    /// (x, y, u, v, sigma in px; failed points have NaN u, v), then the same pixel columns
-    /// under unit-suffixed names `x_px,y_px,u_px,v_px,sigma_u_px,sigma_v_px` (the short
-    /// names are kept for existing scripts).
-    pub fn write_csv(&self, path: &Path) -> Result<()> {
-        crate::io::write_atomic_with(path, |w| {
-            writeln!(
-                w,
-                "x,y,u,v,cc,status,sigma_u,sigma_v,du_dx,du_dy,dv_dx,dv_dy,iterations,\
-                 x_px,y_px,u_px,v_px,sigma_u_px,sigma_v_px"
-            )?;
-            for p in &self.points {
-                writeln!(
-                    w,
-                    "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-                    p.x,
-                    p.y,
-                    p.u,
-                    p.v,
-                    p.cc,
-                    p.status,
-                    p.sigma_u_px,
-                    p.sigma_v_px,
-                    p.du_dx,
-                    p.du_dy,
-                    p.dv_dx,
-                    p.dv_dy,
-                    p.iterations,
-                    p.x,
-                    p.y,
-                    p.u,
-                    p.v,
-                    p.sigma_u_px,
-                    p.sigma_v_px
-                )?;
-            }
-            Ok(())
-        })
     }
 }
 

@@ -50,20 +50,43 @@ impl PointStatus {
         }
     }
 
+    /// Every status, in the order of their integer [`code`](Self::code)s (0 … 7).
+    pub const ALL: [PointStatus; 8] = [
+        PointStatus::Converged,
+        PointStatus::LowTexture,
+        PointStatus::Diverged,
+        PointStatus::OutOfBounds,
+        PointStatus::LowCorrelation,
+        PointStatus::Masked,
+        PointStatus::NoInitialGuess,
+        PointStatus::OffEpipolar,
+    ];
+
     /// Parse a name written by [`PointStatus::as_str`].
     pub fn parse(s: &str) -> Option<Self> {
-        [
-            PointStatus::Converged,
-            PointStatus::LowTexture,
-            PointStatus::Diverged,
-            PointStatus::OutOfBounds,
-            PointStatus::LowCorrelation,
-            PointStatus::Masked,
-            PointStatus::NoInitialGuess,
-            PointStatus::OffEpipolar,
-        ]
-        .into_iter()
-        .find(|st| st.as_str() == s)
+        Self::ALL.into_iter().find(|st| st.as_str() == s)
+    }
+
+    /// The integer code written to binary files (`status` of a field's `.npy`/`.h5`):
+    /// 0 `converged`, 1 `low_texture`, 2 `diverged`, 3 `out_of_bounds`, 4 `low_correlation`,
+    /// 5 `masked`, 6 `no_initial_guess`, 7 `off_epipolar`. Public interface: a new status
+    /// gets the next free code, existing codes never change.
+    pub fn code(self) -> u8 {
+        match self {
+            PointStatus::Converged => 0,
+            PointStatus::LowTexture => 1,
+            PointStatus::Diverged => 2,
+            PointStatus::OutOfBounds => 3,
+            PointStatus::LowCorrelation => 4,
+            PointStatus::Masked => 5,
+            PointStatus::NoInitialGuess => 6,
+            PointStatus::OffEpipolar => 7,
+        }
+    }
+
+    /// The status of an integer [`code`](Self::code).
+    pub fn from_code(code: u8) -> Option<Self> {
+        Self::ALL.into_iter().find(|st| st.code() == code)
     }
 }
 
@@ -86,6 +109,12 @@ mod tests {
         ] {
             assert_eq!(PointStatus::parse(st.as_str()), Some(st));
         }
+        for (i, st) in PointStatus::ALL.into_iter().enumerate() {
+            assert_eq!(usize::from(st.code()), i);
+            assert_eq!(PointStatus::from_code(st.code()), Some(st));
+            assert_eq!(PointStatus::parse(st.as_str()), Some(st));
+        }
+        assert_eq!(PointStatus::from_code(8), None);
         assert!(PointStatus::Converged.is_valid());
         assert!(!PointStatus::Diverged.is_valid());
     }

@@ -253,6 +253,36 @@ fn npy_field_equals_the_csv_bit_for_bit_and_holds_the_shift() {
     }
     assert!(valid >= nx * ny / 3, "{valid} valid of {}", nx * ny);
     assert!(flat >= ny, "{flat} flat points");
+
+    if cfg!(feature = "hdf5") {
+        // The same run as `.h5`: one (ny, nx) dataset per field, the grid as attributes.
+        use shockdic::io::{open_bundle, AttrValue};
+        let h5_path = dir.path().join("field.h5");
+        correlate(&r, &d, &h5_path).success();
+        let b = open_bundle(&h5_path).expect("h5");
+        for (c, (name, _)) in DESCR.iter().enumerate() {
+            let a = b.read_f64(name).expect(name);
+            assert_eq!(a.shape(), &[ny, nx], "{name}");
+            for (k, (h, rec)) in a.iter().zip(&npy.records).enumerate() {
+                let n = match rec[c] {
+                    Cell::F(v) => v,
+                    Cell::U(u) => u as f64,
+                };
+                assert!(
+                    h.to_bits() == n.to_bits() || (h.is_nan() && n.is_nan()),
+                    "{name} [{k}]: h5 {h} npy {n}"
+                );
+            }
+        }
+        for (key, value) in [("nx", nx), ("ny", ny), ("subset_px", 17), ("step_px", 3)] {
+            assert_eq!(
+                b.attribute(key),
+                Some(&AttrValue::Int(value as i64)),
+                "{key}"
+            );
+        }
+        assert_eq!(b.unit("u").expect("unit"), "px");
+    }
 }
 
 #[test]

@@ -139,6 +139,7 @@ impl Field {
         Ok(())
     }
 
+    /// One HDF5 dataset per column (module docs).
     #[cfg(feature = "hdf5")]
     fn write_h5(&self, path: &Path) -> Result<()> {
         use crate::io::bundle::{create_bundle, AttrValue, BundleFormat, DataView};
@@ -148,7 +149,7 @@ impl Field {
             ndarray::Array2::from_shape_fn((ny, nx), |(j, i)| f(&self.points[j * nx + i]))
         };
         let mut w = create_bundle(path, BundleFormat::H5)?;
-        let floats: [(&str, fn(&FieldPoint) -> f64, &str, &str); 11] = [
+        let floats: [FloatColumn; 11] = [
             ("x", |p| p.x, "px", "subset centre in the reference frame"),
             ("y", |p| p.y, "px", "subset centre in the reference frame"),
             ("u", |p| p.u, "px", "displacement (NaN unless converged)"),
@@ -218,6 +219,15 @@ fn h5_unavailable(path: &Path) -> Error {
          (system HDF5 library, Debian: libhdf5-dev) or write .npy",
     )
 }
+
+/// A float column of the `.h5` file: name, value, unit, description.
+#[cfg(feature = "hdf5")]
+type FloatColumn = (
+    &'static str,
+    fn(&FieldPoint) -> f64,
+    &'static str,
+    &'static str,
+);
 
 /// The NPY 1.0 header of a `(rows, cols)` array of [`NPY_FIELDS`] records: magic, version,
 /// header length, the dict padded with spaces and ended by `\n` so that the data start at a

@@ -15,14 +15,17 @@
 //! point's `(x, y)` is its subset centre in the reference frame; `(u, v)` moves it to
 //! `(x + u, y + v)` in the deformed frame.
 //!
-//! Cost per point (subset n px): one `O(n)` pass to set up the reference subset and its Hessian
-//! (18 gradient moments), then per IC-GN iteration one pass of n B-spline evaluations fused
-//! with the accumulation of the update; nothing is allocated per point. The B-spline is a
-//! per-cell polynomial table built once per deformed frame, so a sample is 16 contiguous
-//! `f32` and two Horner schemes. What bounds the speed (profiled, subset 21, step 1): the
-//! samples, ~60 % of the time (≈ 2 iterations × 441 samples per point, compute-bound — the
-//! table of one tile stays in L2), then the per-point subset setup, ~20 %. About half of the
-//! samples only confirm convergence (the neighbour's solution is already within the noise).
+//! Cost per point (subset n px): the reference subset's sums (mean, contrast, steepest-descent
+//! sums and the 18 Hessian moments) come from a moment table (`subset::MomentTable`) built once per reference
+//! frame and grid with separable column and window sums (≈ 1,100 multiply–adds a point at a
+//! 1 px step; a sequence reuses it for every frame and both cameras), so loading a subset only
+//! copies its pixels. Each IC-GN iteration is one pass over the n pixels fused with the
+//! accumulation of the update ([`interp::Interpolator::subset_sums`]); nothing is allocated per
+//! point. The B-spline is a per-cell polynomial table built once per deformed frame, so a
+//! sample is 16 contiguous `f32` and two Horner schemes; on processors with AVX2/FMA the pass
+//! runs four pixels at a time (`BSpline3::subset_sums_avx2`, tested against the portable
+//! path). What bounds the speed (callgrind, subset 21, step 1, 2 % noise): the samples, about
+//! 24 instructions each and half of all instructions, ≈ 3 × 441 per point.
 
 pub mod criterion;
 pub mod epipolar;

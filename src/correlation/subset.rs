@@ -180,7 +180,9 @@ impl ReferenceSubset {
 
     /// Load the subset centred on `(cx, cy)`. Fails with [`PointStatus::OutOfBounds`] when the
     /// square leaves the image, [`PointStatus::Masked`] when the centre is masked, and
-    /// [`PointStatus::LowTexture`] when the Hessian is singular.
+    /// [`PointStatus::LowTexture`] when the Hessian is singular. Sums the subset pixel by
+    /// pixel; the correlation itself takes the same sums from a moment table built once per
+    /// reference frame and tested against this.
     #[allow(clippy::needless_range_loop)]
     pub fn load(&mut self, img: &ReferenceImage, cx: usize, cy: usize) -> Result<(), PointStatus> {
         let (size, half) = (self.size, self.half);

@@ -28,7 +28,7 @@ pub struct BSpline3 {
     height: usize,
     /// Cells per row: `width + 1` (cell `ci` spans `x ∈ [ci − 1, ci)`).
     cells_x: usize,
-    /// Evaluate IC-GN rows with AVX2/FMA ([`row_sums_avx2`]); set when the processor has them.
+    /// Run IC-GN passes with AVX2/FMA (`subset_sums_avx2`); set when the processor has them.
     simd: bool,
     /// 16 polynomial coefficients per cell, `a[q·4 + p]` of `t_y^q t_x^p`.
     lut: Vec<f32>,
@@ -152,7 +152,7 @@ fn eval(a: &[f32; 16], tx: f32, ty: f32) -> f32 {
     v[0] + tx * (v[1] + tx * (v[2] + tx * v[3]))
 }
 
-/// Whether this processor runs [`BSpline3::row_sums_avx2`].
+/// Whether this processor runs `BSpline3::subset_sums_avx2`.
 fn simd_available() -> bool {
     #[cfg(target_arch = "x86_64")]
     {

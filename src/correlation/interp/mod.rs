@@ -27,8 +27,8 @@ pub trait Interpolator: Send + Sync {
     /// its edge.
     fn value(&self, x: f64, y: f64) -> f32;
     /// Sample along a line: `out[k] = value(x0 + k·dx, y0 + k·dy)`. All points must lie inside
-    /// `[−½, width − ½) × [−½, height − ½)` (the caller checks; this is the hot loop of the
-    /// correlation and does not clamp; a point outside panics on an index).
+    /// `[−½, width − ½) × [−½, height − ½)` (the caller checks; it is on the correlation's hot
+    /// path and does not clamp; a point outside panics on an index).
     fn sample_line(&self, x0: f64, y0: f64, dx: f64, dy: f64, out: &mut [f32]) {
         for (k, o) in out.iter_mut().enumerate() {
             let t = k as f64;

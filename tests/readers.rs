@@ -860,10 +860,9 @@ fn flatten_frames(exp: &Path, name: impl Fn(usize, usize) -> String) {
     }
 }
 
-#[test]
-fn process_reads_a_one_folder_layout_with_camera_suffixes() {
-    let dir = tempfile::tempdir().unwrap();
-    let exp = dir.path().join("exp");
+/// The rendered `img-reference` experiment in `dir/exp`, and its true calibration.
+fn rendered_experiment(dir: &Path) -> (PathBuf, PathBuf) {
+    let exp = dir.join("exp");
     let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("synthetic/extreme/img-reference.toml");
     bin()
         .args(["--quiet", "synth"])
@@ -873,17 +872,33 @@ fn process_reads_a_one_folder_layout_with_camera_suffixes() {
         .assert()
         .success();
     let calib = exp.join("truth/calib.json");
-    let process = |out: &str, extra: &[&str]| {
-        bin()
-            .args(["--quiet", "process"])
-            .arg(&exp)
-            .arg("--calib")
-            .arg(&calib)
-            .args(["--step", "4", "--stereo-search", "24", "-o"])
-            .arg(dir.path().join(out))
-            .args(extra)
-            .assert()
-    };
+    (exp, calib)
+}
+
+/// `shockdic process` of `exp` at a coarse step into `dir/out`, with `extra` arguments.
+fn process_into(
+    exp: &Path,
+    calib: &Path,
+    dir: &Path,
+    out: &str,
+    extra: &[&str],
+) -> assert_cmd::assert::Assert {
+    bin()
+        .args(["--quiet", "process"])
+        .arg(exp)
+        .arg("--calib")
+        .arg(calib)
+        .args(["--step", "4", "--stereo-search", "24", "-o"])
+        .arg(dir.join(out))
+        .args(extra)
+        .assert()
+}
+
+#[test]
+fn process_reads_a_one_folder_layout_with_camera_suffixes() {
+    let dir = tempfile::tempdir().unwrap();
+    let (exp, calib) = rendered_experiment(dir.path());
+    let process = |out: &str, extra: &[&str]| process_into(&exp, &calib, dir.path(), out, extra);
     // The frames as they are: the reference run.
     process("folders", &["--macro-only"]).success();
     // Detected: every stem ends in _0 or _1, and the trailing `_0` is not taken for the
@@ -940,26 +955,9 @@ fn convert_frames(exp: &Path, save: impl Fn(&image::DynamicImage, &Path)) {
 #[test]
 fn process_reads_png_and_jpeg_frames() {
     let dir = tempfile::tempdir().unwrap();
-    let exp = dir.path().join("exp");
-    let scene = Path::new(env!("CARGO_MANIFEST_DIR")).join("synthetic/extreme/img-reference.toml");
-    bin()
-        .args(["--quiet", "synth"])
-        .arg(&scene)
-        .arg("-o")
-        .arg(&exp)
-        .assert()
-        .success();
-    let calib = exp.join("truth/calib.json");
+    let (exp, calib) = rendered_experiment(dir.path());
     let ufs = |out: &str| {
-        bin()
-            .args(["--quiet", "process"])
-            .arg(&exp)
-            .arg("--calib")
-            .arg(&calib)
-            .args(["--step", "4", "--stereo-search", "24", "--macro-only", "-o"])
-            .arg(dir.path().join(out))
-            .assert()
-            .success();
+        process_into(&exp, &calib, dir.path(), out, &["--macro-only"]).success();
         json(&dir.path().join(out).join("report.json"))["hugoniot_ufs_mps"]
             .as_f64()
             .unwrap()

@@ -361,6 +361,10 @@ struct CorrelateArgs {
     /// IC-GN convergence: largest pixel motion of the last update, px.
     #[arg(long, default_value_t = 1e-3)]
     convergence_px: f64,
+    /// IC-GN also converges when its update is within this many standard uncertainties of
+    /// the solution (0 disables; noise-free images never trigger it).
+    #[arg(long, default_value_t = 1.0)]
+    convergence_sigma: f64,
     /// Subset shape function: affine (first order) or translation (zero order, only for
     /// pure translations).
     #[arg(long, default_value = "affine")]
@@ -404,6 +408,7 @@ fn correlate(a: CorrelateArgs, quiet: bool) -> anyhow::Result<()> {
         min_cc: a.min_cc,
         noise_sigma: a.noise_sigma,
         convergence_px: a.convergence_px,
+        convergence_sigma: a.convergence_sigma,
         threads: a.threads,
         shape: match a.shape.as_str() {
             "affine" => shockdic::correlation::ShapeFunction::Affine,
@@ -622,6 +627,10 @@ struct ProcessArgs {
     /// at a quarter more correlation time).
     #[arg(long, default_value_t = 5e-2)]
     convergence_px: f64,
+    /// IC-GN also converges when its update is within this many standard uncertainties of
+    /// the solution (0 disables).
+    #[arg(long, default_value_t = 1.0)]
+    convergence_sigma: f64,
     /// FFT-CC search radius of the frame-to-frame seeds, px.
     #[arg(long, default_value_t = 32)]
     search: usize,
@@ -802,6 +811,7 @@ fn process_config(
             roi,
             min_cc: a.min_cc,
             convergence_px: a.convergence_px,
+            convergence_sigma: a.convergence_sigma,
             search_px: a.search,
             threads: a.threads,
             ..d.correlation.clone()

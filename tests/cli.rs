@@ -332,3 +332,75 @@ fn bundled_example_runs() {
     let fit = format!("{root}/examples/data/table4.csv");
     bin().args(["fit", &fit]).assert().success();
 }
+
+/// `correlate --convergence-sigma K`: IC-GN also stops when its update is within K standard
+/// uncertainties (default 1; 0 disables). On a noisy pair the default takes fewer iterations
+/// than `0` and finds the same shift; a negative K exits 2 naming the setting.
+#[test]
+fn correlate_convergence_sigma_flag() {
+    use shockdic::io::write_frame_tiff;
+    use shockdic::synthetic::speckle::{add_noise, SpeckleConfig, SpecklePattern};
+    let dir = tempfile::tempdir().unwrap();
+    let (w, h) = (80, 64);
+    let pat = SpecklePattern::new(w, h, &SpeckleConfig::default()).unwrap();
+    let mut r = pat.render_translated(w, h, 0.0, 0.0);
+    let mut d = pat.render_translated(w, h, 0.3, 0.7);
+    add_noise(&mut r, 5.1, 1);
+    add_noise(&mut d, 5.1, 2);
+    let (rp, dp) = (dir.path().join("r.tif"), dir.path().join("d.tif"));
+    write_frame_tiff(&rp, &r).unwrap();
+    write_frame_tiff(&dp, &d).unwrap();
+    let run = |k: &str, name: &str| -> (f64, f64, f64) {
+        let out = dir.path().join(name);
+        bin()
+            .args(["--quiet", "correlate"])
+            .arg(&rp)
+            .arg(&dp)
+            .args(["--convergence-sigma", k, "--threads", "1", "-o"])
+            .arg(&out)
+            .assert()
+            .success();
+        let text = std::fs::read_to_string(&out).unwrap();
+        let mut lines = text.lines();
+        let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let col = |n: &str| head.iter().position(|c| *c == n).unwrap();
+        let (iu, iv, ist, iit) = (col("u"), col("v"), col("status"), col("iterations"));
+        let (mut su, mut sv, mut si, mut n) = (0.0, 0.0, 0.0, 0.0);
+        for l in lines {
+            let f: Vec<&str> = l.split(',').collect();
+            if f[ist] == "converged" {
+                su += f[iu].parse::<f64>().unwrap();
+                sv += f[iv].parse::<f64>().unwrap();
+                si += f[iit].parse::<f64>().unwrap();
+                n += 1.0;
+            }
+        }
+        assert!(n > 100.0, "{name}: {n} valid points");
+        (su / n, sv / n, si / n)
+    };
+    let (u1, v1, it1) = run("1", "default.csv");
+    let (u0, v0, it0) = run("0", "off.csv");
+    assert!(it1 < 0.75 * it0, "iterations {it1} vs {it0}");
+    // The mean of ~1,300 points of σ ≈ 0.02 px: the two runs agree far inside that.
+    assert!(
+        (u1 - u0).abs() < 1e-3 && (v1 - v0).abs() < 1e-3,
+        "{u1} {v1} vs {u0} {v0}"
+    );
+    assert!(
+        (u1 - 0.3).abs() < 0.01 && (v1 - 0.7).abs() < 0.01,
+        "shift {u1} {v1}"
+    );
+    let (rs, ds) = (rp.to_str().unwrap(), dp.to_str().unwrap());
+    let o = dir.path().join("x.csv");
+    fails_with(
+        &[
+            "correlate",
+            rs,
+            ds,
+            "--convergence-sigma=-1",
+            "-o",
+            o.to_str().unwrap(),
+        ],
+        &["convergence_sigma"],
+    );
+}

@@ -895,3 +895,81 @@ fn a_pair_of_frames_correlated_together_equals_each_alone() {
         assert_bitwise_equal(a, b);
     }
 }
+
+/// The noise-relative stop (`convergence_sigma`, default 1) ends IC-GN once an update is within
+/// one standard uncertainty of the solution. IC-GN's updates shrink by a factor ρ ≪ 1 per
+/// iteration, so what it leaves undone is ≈ ρ σ: against the same field converged to 1e-5 px
+/// without the stop, the points move by well under a tenth of their own σ (measured 0.03 σ RMS
+/// at 2 % noise), the error against the known translation is unchanged to a per cent, and the
+/// work falls by a third. In a noise-free pair the test never triggers: the two runs agree
+/// exactly.
+#[test]
+fn noise_relative_stop_leaves_the_converged_answer_within_the_noise() {
+    let (w, h) = (160, 120);
+    let (u0, v0) = (0.3, 0.7);
+    let pat = pattern(w, h, 31);
+    let clean_ref = pat.render_translated(w, h, 0.0, 0.0);
+    let clean_def = pat.render_translated(w, h, u0, v0);
+    let full = |c: &CorrelationConfig| CorrelationConfig {
+        convergence_px: 1e-5,
+        convergence_sigma: 0.0,
+        ..c.clone()
+    };
+    let base = cfg(21, 1);
+    assert_eq!(base.convergence_sigma, 1.0, "the documented default");
+
+    // 2 % of 255 grey levels in both frames.
+    let (mut a, mut b) = (clean_ref.clone(), clean_def.clone());
+    add_noise(&mut a, 5.1, 7);
+    add_noise(&mut b, 5.1, 8);
+    let fast = correlate(&a, &b, &base).expect("correlate");
+    let slow = correlate(&a, &b, &full(&base)).expect("correlate");
+    let (mut d2, mut s2, mut n) = (0.0, 0.0, 0usize);
+    let (mut it_fast, mut it_slow) = (0.0, 0.0);
+    let (mut e2_fast, mut e2_slow) = (0.0, 0.0);
+    for (p, q) in fast.points.iter().zip(&slow.points) {
+        if !(p.status.is_valid() && q.status.is_valid()) {
+            continue;
+        }
+        d2 += (p.u - q.u).powi(2) + (p.v - q.v).powi(2);
+        s2 += q.sigma_u_px.powi(2) + q.sigma_v_px.powi(2);
+        e2_fast += (p.u - u0).powi(2) + (p.v - v0).powi(2);
+        e2_slow += (q.u - u0).powi(2) + (q.v - v0).powi(2);
+        it_fast += p.iterations as f64;
+        it_slow += q.iterations as f64;
+        n += 1;
+    }
+    assert!(
+        n as f64 > MIN_VALID_FRACTION * fast.points.len() as f64,
+        "valid {n}"
+    );
+    let moved = (d2 / s2).sqrt();
+    let err_ratio = (e2_fast / e2_slow).sqrt();
+    let (it_fast, it_slow) = (it_fast / n as f64, it_slow / n as f64);
+    eprintln!(
+        "2 % noise: moved {moved:.4} σ RMS, error ratio {err_ratio:.4}, iterations {it_fast:.3} vs {it_slow:.3}"
+    );
+    assert!(moved < 0.1, "the stop left {moved} σ undone");
+    assert!((err_ratio - 1.0).abs() < 0.01, "error ratio {err_ratio}");
+    assert!(
+        it_fast < 0.75 * it_slow,
+        "iterations {it_fast} vs {it_slow}"
+    );
+
+    // Noise-free: identical fields.
+    let with = correlate(&clean_ref, &clean_def, &cfg(21, 1)).expect("correlate");
+    let without = correlate(
+        &clean_ref,
+        &clean_def,
+        &CorrelationConfig {
+            convergence_sigma: 0.0,
+            ..cfg(21, 1)
+        },
+    )
+    .expect("correlate");
+    for (p, q) in with.points.iter().zip(&without.points) {
+        assert_eq!(p.status, q.status);
+        assert_eq!(p.iterations, q.iterations, "at ({}, {})", p.x, p.y);
+        assert!(p.u == q.u || (p.u.is_nan() && q.u.is_nan()));
+    }
+}

@@ -15,7 +15,12 @@
 //! `Σ J(f − f̄) − k Σ J g + k ḡ Σ J` with `k = Δf/Δg`, lets one pass over the warped subset
 //! collect everything an iteration needs (`Σg, Σg², Σ(f−f̄)g, Σ J g`), so nothing is stored per
 //! pixel. Convergence: `‖Δp‖ = √(Δu² + Δv² + h²(Δu_x² + Δu_y² + Δv_x² + Δv_y²)) < ε` with `h`
-//! the subset half-width — the largest motion of a subset pixel, px.
+//! the subset half-width — the largest motion of a subset pixel, px — or, in noisy images,
+//! when the update is small against the solution's own uncertainty,
+//! `√(Δpᵀ cov(p)⁻¹ Δp) < κ` (`convergence_sigma`, default 1). IC-GN's updates shrink
+//! geometrically by a factor ρ ≈ 0.03–0.1 per iteration near the solution, so what further
+//! iterations would still change is ≈ ρκ standard uncertainties: measured on a 2 %-noise pair
+//! at subset 21, 0.033 σ RMS (0.05 % more random error) for 1.43 instead of 2.95 iterations.
 //!
 //! Uncertainty: the Gauss–Newton covariance `cov(p) = s² H⁻¹` with the residual variance
 //! `s² = Σ r_i² / (n − 6) = Δf² C_ZNSSD / (n − 6)` (the same noise-over-gradient law as DICe's
@@ -33,6 +38,9 @@ use super::subset::ReferenceSubset;
 pub struct IcgnSettings {
     /// Converged when the largest pixel motion of an update is below this, px.
     pub convergence_px: f64,
+    /// Also converged when the update is within this many standard uncertainties of the
+    /// solution (`√(Δpᵀ cov(p)⁻¹ Δp)`, all six parameters); 0 disables the test.
+    pub convergence_sigma: f64,
     /// Iteration cap.
     pub max_iterations: usize,
     /// Diverged if the displacement moves farther than this from the initial guess, px.
@@ -179,6 +187,18 @@ pub fn solve<I: Interpolator>(
         if norm < settings.convergence_px {
             out.status = PointStatus::Converged;
             break;
+        }
+        if settings.convergence_sigma > 0.0 {
+            // The update in units of the solution's own uncertainty (module docs):
+            // Δpᵀ cov⁻¹ Δp = Δpᵀ H Δp / s² = −Δp·∇ / s², since Δp = −H⁻¹∇.
+            let dof = (rs.n_eff - 6.0).max(1.0);
+            let s2 = rs.delta_f * rs.delta_f * znssd_from_zncc(out.cc).max(0.0) / dof;
+            let chi2 = -(0..6).map(|i| dp[i] * grad[i]).sum::<f64>() / s2;
+            // A noise-free exact match (s² = 0) never stops here: only ‖Δp‖ can end it.
+            if s2 > 0.0 && chi2 < settings.convergence_sigma * settings.convergence_sigma {
+                out.status = PointStatus::Converged;
+                break;
+            }
         }
     }
     out.warp = warp;

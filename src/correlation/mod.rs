@@ -114,6 +114,13 @@ pub struct CorrelationConfig {
     /// iterations per point — with unchanged errors for subsets ≥ 17, but the random error of
     /// 11 px subsets grows by 12 %; hence the default 1e-3.)
     pub convergence_px: f64,
+    /// IC-GN also stops when its update is within this many standard uncertainties of the
+    /// solution (the Mahalanobis length `√(Δpᵀ cov(p)⁻¹ Δp)` of the update over all six warp
+    /// parameters, with the point's own residual noise); 0 disables it. What further
+    /// iterations would change is a few per cent of that: measured at subset 21 on a 2 %-noise
+    /// pair, the default 1 takes 1.43 instead of 2.95 iterations per point and moves the
+    /// result by 0.033 σ RMS. Seeds do not use it. In noise-free images it never triggers.
+    pub convergence_sigma: f64,
     /// IC-GN iteration cap per point.
     pub max_iterations: usize,
     /// Points whose final ZNCC is below this are `LowCorrelation` (0 … 1).
@@ -150,6 +157,7 @@ impl Default for CorrelationConfig {
             shape: ShapeFunction::Affine,
             interpolation: Interpolation::BSpline3,
             convergence_px: 1e-3,
+            convergence_sigma: 1.0,
             max_iterations: 30,
             min_cc: 0.9,
             min_texture_snr: 3.0,
@@ -181,6 +189,12 @@ impl CorrelationConfig {
             return Err(Error::invalid(
                 "convergence_px",
                 "must be a positive number of px",
+            ));
+        }
+        if !(self.convergence_sigma.is_finite() && self.convergence_sigma >= 0.0) {
+            return Err(Error::invalid(
+                "convergence_sigma",
+                "must be a number of standard uncertainties ≥ 0 (0 disables the test)",
             ));
         }
         if self.max_iterations == 0 {
@@ -504,6 +518,7 @@ impl Context<'_> {
             Some(g) => {
                 let tight = IcgnSettings {
                     convergence_px: self.settings.convergence_px / 10.0,
+                    convergence_sigma: 0.0,
                     max_iterations: self.settings.max_iterations * 2,
                     ..self.settings
                 };
@@ -845,6 +860,7 @@ fn make_context<'a>(
         max_seed_attempts: 16,
         settings: IcgnSettings {
             convergence_px: cfg.convergence_px,
+            convergence_sigma: cfg.convergence_sigma,
             max_iterations: cfg.max_iterations,
             max_excursion_px: (cfg.subset_px / 2) as f64,
             border_px: cfg.border_px as f64,

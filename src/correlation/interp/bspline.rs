@@ -633,6 +633,7 @@ mod tests {
         let port = BSpline3::with_simd(&deformed, false);
         let settings = IcgnSettings {
             convergence_px: 1e-4,
+            convergence_sigma: 0.0,
             max_iterations: 30,
             max_excursion_px: 8.0,
             border_px: 2.0,

@@ -241,6 +241,105 @@ fn bundle_errors() {
     );
 }
 
+/// The names in a folder, sorted (hidden temporaries included).
+fn names_in(dir: &std::path::Path) -> Vec<String> {
+    let mut v: Vec<String> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    v.sort();
+    v
+}
+
+/// Write two datasets, then one the writer rejects, propagating the error as every stage
+/// does (`?`): the writer is dropped unfinished.
+fn write_then_fail(w: &mut dyn ResultsWriter) -> shockdic::Result<()> {
+    let a = Array1::from_vec(vec![1.0f64, 2.0]);
+    w.write_dataset("x_m", (&a).into(), "m", "x")?;
+    w.write_dataset("y_m", (&a).into(), "m", "y")?;
+    w.write_dataset("x_m", (&a).into(), "m", "written twice")?;
+    w.finish()
+}
+
+#[test]
+fn npy_bundle_is_written_atomically() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("results");
+    let c = case();
+    // Dropped before finish: neither arrays nor temporaries nor a manifest.
+    {
+        let mut w = create_bundle(&path, BundleFormat::Npy).unwrap();
+        w.write_dataset("t_s", c.t.as_slice().into(), "s", "frame times")
+            .unwrap();
+    }
+    assert!(names_in(&path).is_empty(), "{:?}", names_in(&path));
+    // A rejected write, propagated: nothing either.
+    {
+        let mut w = create_bundle(&path, BundleFormat::Npy).unwrap();
+        assert!(write_then_fail(w.as_mut()).is_err());
+    }
+    assert!(names_in(&path).is_empty(), "{:?}", names_in(&path));
+    // A finished bundle: only the final files.
+    let mut w = create_bundle(&path, BundleFormat::Npy).unwrap();
+    write_case(w.as_mut(), &c);
+    drop(w);
+    let mut expected: Vec<String> = [
+        "displacement_z_m",
+        "velocity_z_mps",
+        "frame_index",
+        "status",
+        "rho0_kgpm3",
+        "t_s",
+        "velocity_t",
+    ]
+    .iter()
+    .map(|n| format!("{n}.npy"))
+    .chain(["manifest.json".to_string()])
+    .collect();
+    expected.sort();
+    assert_eq!(names_in(&path), expected);
+    check_round_trip(&path, BundleFormat::Npy, &c);
+    // An interrupted rewrite of the same folder leaves the earlier bundle as it was.
+    {
+        let mut w = create_bundle(&path, BundleFormat::Npy).unwrap();
+        let other = Array3::<f64>::zeros((1, 2, 2));
+        w.write_dataset("displacement_z_m", (&other).into(), "m", "other")
+            .unwrap();
+    }
+    assert_eq!(names_in(&path), expected);
+    check_round_trip(&path, BundleFormat::Npy, &c);
+}
+
+#[test]
+fn mat_export_is_written_atomically() {
+    let dir = tempfile::tempdir().unwrap();
+    let fields = dir.path().join("fields");
+    let a = Array1::from_vec(vec![1.0f64, 2.0]);
+    {
+        let mut w = create_bundle(&fields, BundleFormat::Mat).unwrap();
+        w.write_dataset("x_m", (&a).into(), "m", "x").unwrap();
+    }
+    assert_eq!(names_in(dir.path()), ["fields"]);
+    assert!(names_in(&fields).is_empty(), "{:?}", names_in(&fields));
+    {
+        let mut w = create_bundle(&fields, BundleFormat::Mat).unwrap();
+        assert!(write_then_fail(w.as_mut()).is_err());
+    }
+    assert_eq!(names_in(dir.path()), ["fields"]);
+    assert!(names_in(&fields).is_empty(), "{:?}", names_in(&fields));
+    let mut w = create_bundle(&fields, BundleFormat::Mat).unwrap();
+    w.write_dataset("x_m", (&a).into(), "m", "x").unwrap();
+    w.finish().unwrap();
+    assert_eq!(names_in(dir.path()), ["fields", "fields.mat"]);
+    assert_eq!(names_in(&fields), ["manifest.json", "x_m.npy"]);
+    let bytes = std::fs::read(dir.path().join("fields.mat")).unwrap();
+    assert!(bytes.starts_with(b"MATLAB 5.0 MAT-file"));
+    assert_eq!(
+        open_bundle(&fields).unwrap().read_f64("x_m").unwrap(),
+        a.into_dyn()
+    );
+}
+
 #[cfg(not(feature = "hdf5"))]
 #[test]
 fn h5_without_feature_is_a_clear_error() {
@@ -352,6 +451,74 @@ mod h5 {
                 d.name
             );
         }
+    }
+
+    #[test]
+    fn h5_bundle_is_written_atomically() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("results.h5");
+        let c = case();
+        // Dropped before finish: neither the file nor a temporary.
+        {
+            let mut w = create_bundle(&path, BundleFormat::H5).unwrap();
+            w.write_dataset("t_s", c.t.as_slice().into(), "s", "frame times")
+                .unwrap();
+            assert_eq!(names_in(dir.path()).len(), 1, "the temporary");
+            assert!(!path.exists());
+        }
+        assert!(
+            names_in(dir.path()).is_empty(),
+            "{:?}",
+            names_in(dir.path())
+        );
+        // A rejected write, propagated: no file.
+        {
+            let mut w = create_bundle(&path, BundleFormat::H5).unwrap();
+            assert!(write_then_fail(w.as_mut()).is_err());
+        }
+        assert!(
+            names_in(dir.path()).is_empty(),
+            "{:?}",
+            names_in(dir.path())
+        );
+        // A write HDF5 refuses half-way (the dataset is made, its description cannot be
+        // stored): the temporary goes at once and the writer takes nothing more.
+        {
+            let mut w = create_bundle(&path, BundleFormat::H5).unwrap();
+            let e = w
+                .write_dataset("t_s", c.t.as_slice().into(), "s", "nul \0 inside")
+                .unwrap_err();
+            assert!(e.to_string().contains("results.h5"), "{e}");
+            assert!(
+                names_in(dir.path()).is_empty(),
+                "{:?}",
+                names_in(dir.path())
+            );
+            let e = w
+                .write_dataset("u_s", c.t.as_slice().into(), "s", "")
+                .unwrap_err();
+            assert!(e.to_string().contains("earlier write failed"), "{e}");
+            assert!(w.finish().is_err());
+        }
+        assert!(
+            names_in(dir.path()).is_empty(),
+            "{:?}",
+            names_in(dir.path())
+        );
+        // Finished: only the final file, readable.
+        let mut w = create_bundle(&path, BundleFormat::H5).unwrap();
+        write_case(w.as_mut(), &c);
+        drop(w);
+        assert_eq!(names_in(dir.path()), ["results.h5"]);
+        check_round_trip(&path, BundleFormat::H5, &c);
+        // An interrupted rewrite leaves the earlier file as it was.
+        {
+            let mut w = create_bundle(&path, BundleFormat::H5).unwrap();
+            w.write_dataset("t_s", c.t.as_slice().into(), "s", "other")
+                .unwrap();
+        }
+        assert_eq!(names_in(dir.path()), ["results.h5"]);
+        check_round_trip(&path, BundleFormat::H5, &c);
     }
 
     #[test]

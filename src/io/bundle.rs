@@ -30,10 +30,14 @@
 //! ```
 //! `dtype` is one of `float64`, `float32`, `int32`, `uint8` (NumPy's names); `shape` is the
 //! array shape, row-major; datasets are listed in the order they were written. Attribute
-//! values are JSON numbers, strings or booleans. The manifest is written last (atomically,
-//! through a temporary file): a folder without `manifest.json` is an unfinished bundle.
-//! Files of an earlier bundle in the same folder that the new manifest does not list are left
-//! alone but are not part of the bundle.
+//! values are JSON numbers, strings or booleans. Each array is written to a hidden temporary
+//! file in the folder (`.NAME.npy.PID-N.tmp`); [`finish`](ResultsWriter::finish) removes an
+//! earlier `manifest.json`, renames the arrays into place and writes the new manifest last
+//! (atomically, through a temporary file): a folder without `manifest.json` is an unfinished
+//! bundle. A writer dropped before `finish` (an error, an early return) removes its
+//! temporaries and leaves an earlier bundle in the folder as it was. Files of an earlier
+//! bundle in the same folder that the new manifest does not list are left alone but are not
+//! part of the bundle.
 //!
 //! # Back end 2: one HDF5 file (cargo feature `hdf5`)
 //!
@@ -47,7 +51,10 @@
 //! little-endian floats, little-endian integers) and shapes; `units` and `description` are
 //! variable-length UTF-8 string attributes of each dataset (h5py gives them as `str`). It
 //! needs the system HDF5 library (Debian: `libhdf5-dev`) and `--features hdf5`; without the
-//! feature, asking for [`BundleFormat::H5`] is a clear [`Error::Invalid`].
+//! feature, asking for [`BundleFormat::H5`] is a clear [`Error::Invalid`]. The file is
+//! written under a hidden temporary name in the destination folder and renamed onto the final
+//! name by `finish`; a writer dropped before `finish`, or one whose HDF5 write failed, removes
+//! the temporary, so a `.h5` under the final name is always complete.
 //!
 //! # Names and units
 //!
@@ -68,6 +75,7 @@ use ndarray::{ArrayBase, ArrayD, ArrayViewD, Data, Dimension};
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::io::safe::{fill_pending, PendingFile};
 
 /// The `format` value of `manifest.json`.
 pub const MANIFEST_FORMAT: &str = "shockdic-results-bundle";
@@ -400,8 +408,10 @@ pub trait ResultsWriter {
     /// Set (or replace) a bundle attribute.
     fn set_attribute(&mut self, name: &str, value: AttrValue) -> Result<()>;
 
-    /// Complete the bundle (the `.npy` back end writes `manifest.json` here). Writing after
-    /// `finish` is an error; a bundle dropped without `finish` is incomplete.
+    /// Complete the bundle: the back ends write to temporary files and move them into place
+    /// here (the `.npy` back end writes `manifest.json` last). Writing after `finish` is an
+    /// error; a writer dropped without `finish` removes its temporary files and leaves no
+    /// (new) bundle.
     fn finish(&mut self) -> Result<()>;
 
     /// The bundle's path (folder or `.h5` file).
@@ -506,6 +516,8 @@ pub struct NpyBundleWriter {
     dir: PathBuf,
     ledger: Ledger,
     datasets: Vec<DatasetInfo>,
+    /// The arrays written so far, under temporary names until `finish`.
+    pending: Vec<PendingFile>,
     attributes: BTreeMap<String, AttrValue>,
 }
 
@@ -524,21 +536,26 @@ impl NpyBundleWriter {
             dir,
             ledger: Ledger::default(),
             datasets: Vec::new(),
+            pending: Vec::new(),
             attributes: BTreeMap::new(),
         })
     }
 }
 
+/// Write one `.npy` file to a temporary beside `path`, renamed into place when the returned
+/// guard is committed.
 fn npy_write<A: ndarray_npy::WritableElement + Clone>(
     path: &Path,
     a: &ArrayViewD<'_, A>,
-) -> Result<()> {
+) -> Result<PendingFile> {
     use ndarray_npy::WriteNpyExt;
     let a = a.as_standard_layout();
-    crate::io::safe::write_atomic_with(path, |w| {
+    let pending = PendingFile::new(path);
+    fill_pending(&pending, |w| {
         a.write_npy(w)
             .map_err(|e| std::io::Error::other(format!("cannot write .npy: {e}")))
-    })
+    })?;
+    Ok(pending)
 }
 
 impl ResultsWriter for NpyBundleWriter {
@@ -552,12 +569,13 @@ impl ResultsWriter for NpyBundleWriter {
         self.ledger.admit_dataset(&self.dir, name)?;
         let file = format!("{name}.npy");
         let path = self.dir.join(&file);
-        match &data {
+        let pending = match &data {
             DataView::F64(a) => npy_write(&path, a)?,
             DataView::F32(a) => npy_write(&path, a)?,
             DataView::I32(a) => npy_write(&path, a)?,
             DataView::U8(a) => npy_write(&path, a)?,
-        }
+        };
+        self.pending.push(pending);
         self.datasets.push(DatasetInfo {
             name: name.to_string(),
             file,
@@ -586,6 +604,14 @@ impl ResultsWriter for NpyBundleWriter {
         let text = serde_json::to_string_pretty(&manifest)
             .map_err(|e| Error::format(&self.dir, format!("cannot encode manifest: {e}")))?;
         let path = self.dir.join(MANIFEST_FILE);
+        // The folder stops being the earlier bundle before any of its arrays is replaced.
+        match std::fs::remove_file(&path) {
+            Err(e) if e.kind() != std::io::ErrorKind::NotFound => return Err(Error::io(&path, e)),
+            _ => {}
+        }
+        for pending in self.pending.drain(..) {
+            pending.commit()?;
+        }
         crate::io::safe::write_atomic(&path, text + "\n")?;
         self.ledger.finished = true;
         Ok(())
@@ -821,6 +847,7 @@ mod h5 {
         ResultsWriter, BUNDLE_VERSION, H5_VERSION_ATTR,
     };
     use crate::error::{Error, Result};
+    use crate::io::safe::PendingFile;
 
     fn h5err<'a>(path: &'a Path, what: &str) -> impl Fn(hdf5::Error) -> Error + 'a {
         let what = what.to_string();
@@ -846,10 +873,15 @@ mod h5 {
             .map_err(&err)
     }
 
-    /// The `.h5` back end (see the module docs for the layout).
+    /// The `.h5` back end (see the module docs for the layout). The file is written under a
+    /// temporary name beside `path` and renamed onto `path` by `finish`.
     pub struct H5BundleWriter {
         path: PathBuf,
-        file: Option<hdf5::File>,
+        /// The open temporary file and its guard (declared in this order so that the file is
+        /// closed before the guard removes it); `None` after `finish` or a failed write.
+        open: Option<(hdf5::File, PendingFile)>,
+        /// A write failed and the temporary was removed.
+        failed: bool,
         ledger: Ledger,
     }
 
@@ -862,10 +894,13 @@ mod h5 {
     }
 
     impl H5BundleWriter {
-        /// Create (or truncate) the `.h5` file.
+        /// Start the `.h5` file: a temporary beside `path`; an earlier file at `path` stays
+        /// until `finish` replaces it.
         pub fn create(path: impl AsRef<Path>) -> Result<Self> {
             let path = path.as_ref().to_path_buf();
-            let file = hdf5::File::create(&path).map_err(h5err(&path, "cannot create file"))?;
+            let pending = PendingFile::new(&path);
+            let file =
+                hdf5::File::create(pending.tmp()).map_err(h5err(&path, "cannot create file"))?;
             {
                 let err = h5err(&path, H5_VERSION_ATTR);
                 file.new_attr::<i64>()
@@ -877,15 +912,33 @@ mod h5 {
             }
             Ok(H5BundleWriter {
                 path,
-                file: Some(file),
+                open: Some((file, pending)),
+                failed: false,
                 ledger: Ledger::default(),
             })
         }
 
         fn file(&self) -> Result<&hdf5::File> {
-            self.file
-                .as_ref()
-                .ok_or_else(|| Error::format(&self.path, "bundle already finished"))
+            match &self.open {
+                Some((file, _)) => Ok(file),
+                None if self.failed => Err(Error::format(
+                    &self.path,
+                    "an earlier write failed and the unfinished file was removed; nothing \
+                     more can be written",
+                )),
+                None => Err(Error::format(&self.path, "bundle already finished")),
+            }
+        }
+
+        /// Run one write into the open file; when it fails, close and remove the temporary
+        /// file (its content is no longer known to be a whole bundle).
+        fn guarded<T>(&mut self, write: impl FnOnce(&hdf5::File, &Path) -> Result<T>) -> Result<T> {
+            let result = write(self.file()?, &self.path);
+            if result.is_err() {
+                self.open = None;
+                self.failed = true;
+            }
+            result
         }
     }
 
@@ -911,63 +964,70 @@ mod h5 {
             description: &str,
         ) -> Result<()> {
             self.ledger.admit_dataset(&self.path, name)?;
-            let file = self.file()?;
-            let ds = match &data {
-                DataView::F64(a) => write_ds(file, &self.path, name, a)?,
-                DataView::F32(a) => write_ds(file, &self.path, name, a)?,
-                DataView::I32(a) => write_ds(file, &self.path, name, a)?,
-                DataView::U8(a) => write_ds(file, &self.path, name, a)?,
-            };
-            str_attr(&ds, &self.path, "units", unit)?;
-            str_attr(&ds, &self.path, "description", description)?;
-            Ok(())
+            self.guarded(|file, path| {
+                let ds = match &data {
+                    DataView::F64(a) => write_ds(file, path, name, a)?,
+                    DataView::F32(a) => write_ds(file, path, name, a)?,
+                    DataView::I32(a) => write_ds(file, path, name, a)?,
+                    DataView::U8(a) => write_ds(file, path, name, a)?,
+                };
+                str_attr(&ds, path, "units", unit)?;
+                str_attr(&ds, path, "description", description)
+            })
         }
 
         fn set_attribute(&mut self, name: &str, value: AttrValue) -> Result<()> {
             self.ledger.admit_attribute(&self.path, name, &value)?;
-            let file = self.file()?;
-            let err = h5err(&self.path, name);
-            if file.attr(name).is_ok() {
-                file.delete_attr(name).map_err(&err)?;
-            }
-            match value {
-                AttrValue::Text(s) => str_attr(file, &self.path, name, &s),
-                AttrValue::Float(v) => file
-                    .new_attr::<f64>()
-                    .shape(())
-                    .create(name)
-                    .map_err(&err)?
-                    .write_scalar(&v)
-                    .map_err(&err),
-                AttrValue::Int(v) => file
-                    .new_attr::<i64>()
-                    .shape(())
-                    .create(name)
-                    .map_err(&err)?
-                    .write_scalar(&v)
-                    .map_err(&err),
-                AttrValue::Bool(v) => file
-                    .new_attr::<bool>()
-                    .shape(())
-                    .create(name)
-                    .map_err(&err)?
-                    .write_scalar(&v)
-                    .map_err(&err),
-            }
+            self.guarded(|file, path| {
+                let err = h5err(path, name);
+                if file.attr(name).is_ok() {
+                    file.delete_attr(name).map_err(&err)?;
+                }
+                match value {
+                    AttrValue::Text(s) => str_attr(file, path, name, &s),
+                    AttrValue::Float(v) => file
+                        .new_attr::<f64>()
+                        .shape(())
+                        .create(name)
+                        .map_err(&err)?
+                        .write_scalar(&v)
+                        .map_err(&err),
+                    AttrValue::Int(v) => file
+                        .new_attr::<i64>()
+                        .shape(())
+                        .create(name)
+                        .map_err(&err)?
+                        .write_scalar(&v)
+                        .map_err(&err),
+                    AttrValue::Bool(v) => file
+                        .new_attr::<bool>()
+                        .shape(())
+                        .create(name)
+                        .map_err(&err)?
+                        .write_scalar(&v)
+                        .map_err(&err),
+                }
+            })
         }
 
         fn finish(&mut self) -> Result<()> {
             self.ledger.check_open(&self.path)?;
-            let file = self.file.take().ok_or_else(|| {
-                Error::format(
-                    &self.path,
-                    "bundle already finished; nothing more can be written",
-                )
-            })?;
-            file.flush().map_err(h5err(&self.path, "flush"))?;
-            file.close().map_err(h5err(&self.path, "close"))?;
-            self.ledger.finished = true;
-            Ok(())
+            self.file()?;
+            // Taken out: whatever happens below, the writer is done and a failure drops the
+            // guard, which removes the temporary file.
+            let Some((file, pending)) = self.open.take() else {
+                return Err(Error::format(&self.path, "bundle already finished"));
+            };
+            let result = (|| {
+                file.flush().map_err(h5err(&self.path, "flush"))?;
+                file.close().map_err(h5err(&self.path, "close"))?;
+                pending.commit()
+            })();
+            match result {
+                Ok(()) => self.ledger.finished = true,
+                Err(_) => self.failed = true,
+            }
+            result
         }
 
         fn path(&self) -> &Path {

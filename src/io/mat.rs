@@ -51,6 +51,7 @@ use std::path::{Path, PathBuf};
 use ndarray::ArrayViewD;
 
 use super::bundle::{AttrValue, BundleFormat, DataView, ResultsWriter};
+use super::safe::PendingFile;
 use crate::error::{Error, Result};
 
 const MI_INT8: u32 = 1;
@@ -191,8 +192,9 @@ pub fn matlab_name(name: &str) -> String {
 #[derive(Debug)]
 pub struct MatBundleWriter {
     path: PathBuf,
-    tmp: PathBuf,
-    file: Option<BufWriter<File>>,
+    /// The open temporary file and its guard (the file is closed before the guard removes
+    /// it); `None` after `finish`.
+    file: Option<(BufWriter<File>, PendingFile)>,
     names: Vec<String>,
     units: Vec<(String, String)>,
     descriptions: Vec<(String, String)>,
@@ -206,11 +208,9 @@ impl MatBundleWriter {
         if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
             std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
         }
-        let name = path
-            .file_name()
-            .map_or_else(|| "fields.mat".into(), |n| n.to_string_lossy().into_owned());
-        let tmp = path.with_file_name(format!(".{name}.{}.tmp", std::process::id()));
-        let file = File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
+        let pending = PendingFile::new(&path);
+        let tmp = pending.tmp();
+        let file = File::create(tmp).map_err(|e| Error::io(tmp, e))?;
         let mut w = BufWriter::new(file);
         let mut header = format!(
             "MATLAB 5.0 MAT-file, Platform: {}, Created by: shockdic {}",
@@ -222,11 +222,10 @@ impl MatBundleWriter {
         header.extend_from_slice(&[0u8; 8]);
         header.extend_from_slice(&0x0100u16.to_le_bytes());
         header.extend_from_slice(b"IM");
-        w.write_all(&header).map_err(|e| Error::io(&tmp, e))?;
+        w.write_all(&header).map_err(|e| Error::io(tmp, e))?;
         Ok(MatBundleWriter {
             path,
-            tmp,
-            file: Some(w),
+            file: Some((w, pending)),
             names: Vec::new(),
             units: Vec::new(),
             descriptions: Vec::new(),
@@ -235,21 +234,13 @@ impl MatBundleWriter {
     }
 
     fn write(&mut self, bytes: &[u8]) -> Result<()> {
-        let w = self.file.as_mut().ok_or_else(|| {
+        let (w, pending) = self.file.as_mut().ok_or_else(|| {
             Error::format(
                 &self.path,
                 "MAT-file already finished; nothing more can be written",
             )
         })?;
-        w.write_all(bytes).map_err(|e| Error::io(&self.tmp, e))
-    }
-}
-
-impl Drop for MatBundleWriter {
-    fn drop(&mut self) {
-        if self.file.take().is_some() {
-            let _ = std::fs::remove_file(&self.tmp);
-        }
+        w.write_all(bytes).map_err(|e| Error::io(pending.tmp(), e))
     }
 }
 
@@ -341,13 +332,13 @@ impl ResultsWriter for MatBundleWriter {
             ],
         );
         self.write(&meta)?;
-        let mut w = self
+        let (mut w, pending) = self
             .file
             .take()
             .ok_or_else(|| Error::format(&self.path, "MAT-file already finished"))?;
-        w.flush().map_err(|e| Error::io(&self.tmp, e))?;
+        w.flush().map_err(|e| Error::io(pending.tmp(), e))?;
         drop(w);
-        std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))
+        pending.commit()
     }
 
     fn path(&self) -> &Path {

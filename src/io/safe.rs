@@ -6,6 +6,9 @@
 //!   on Windows), so a crash or a full disk never leaves a half-written file under the final
 //!   name: either the old file or the complete new one is there. On failure the temporary
 //!   file is removed.
+//! - [`PendingFile`]: the same for a file written by a library that wants a path (HDF5) or
+//!   over several calls (the results-bundle writers): the temporary name, renamed onto the
+//!   final one by [`PendingFile::commit`] and removed when the guard is dropped uncommitted.
 //! - [`refuse_overwrite`]: an output that is the same file as an input (after resolving
 //!   `..`, symbolic links and relative paths) is refused before anything is written, so
 //!   `shockdic spline disp.csv -o disp.csv` cannot destroy the raw record.
@@ -35,6 +38,56 @@ fn temp_beside(path: &Path) -> PathBuf {
     }
 }
 
+/// A file being written under a temporary name in its destination's folder
+/// (`.NAME.PID-N.tmp`, unique within the process): [`commit`](Self::commit) renames it onto
+/// the final path; dropping the guard without committing removes the temporary, so an error
+/// or an early return never leaves a half-written file under either name.
+#[derive(Debug)]
+pub struct PendingFile {
+    path: PathBuf,
+    tmp: PathBuf,
+    armed: bool,
+}
+
+impl PendingFile {
+    /// A guard for `path`; nothing is created yet (the caller creates [`tmp`](Self::tmp)).
+    pub fn new(path: impl AsRef<Path>) -> Self {
+        let path = path.as_ref().to_path_buf();
+        let tmp = temp_beside(&path);
+        PendingFile {
+            path,
+            tmp,
+            armed: true,
+        }
+    }
+
+    /// The temporary path to write.
+    pub fn tmp(&self) -> &Path {
+        &self.tmp
+    }
+
+    /// The final path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Rename the temporary onto the final path (replacing any file there); on failure the
+    /// temporary is removed.
+    pub fn commit(mut self) -> Result<()> {
+        std::fs::rename(&self.tmp, &self.path).map_err(|e| Error::io(&self.path, e))?;
+        self.armed = false;
+        Ok(())
+    }
+}
+
+impl Drop for PendingFile {
+    fn drop(&mut self) {
+        if self.armed {
+            let _ = std::fs::remove_file(&self.tmp);
+        }
+    }
+}
+
 /// Write `bytes` to `path` through a temporary file renamed into place.
 pub fn write_atomic(path: impl AsRef<Path>, bytes: impl AsRef<[u8]>) -> Result<()> {
     let bytes = bytes.as_ref();
@@ -48,20 +101,22 @@ pub fn write_atomic_with<F>(path: impl AsRef<Path>, fill: F) -> Result<()>
 where
     F: FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
 {
-    let path = path.as_ref();
-    let tmp = temp_beside(path);
-    let result = (|| {
-        let file = File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
-        let mut w = BufWriter::new(file);
-        fill(&mut w).map_err(|e| Error::io(path, e))?;
-        w.flush().map_err(|e| Error::io(path, e))?;
-        drop(w);
-        std::fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
-    })();
-    if result.is_err() {
-        let _ = std::fs::remove_file(&tmp);
-    }
-    result
+    let pending = PendingFile::new(path);
+    fill_pending(&pending, fill)?;
+    pending.commit()
+}
+
+/// Create the temporary file of `pending` and stream `fill` into it (flushed and closed);
+/// errors name the final path, as [`write_atomic_with`]'s do.
+pub(crate) fn fill_pending<F>(pending: &PendingFile, fill: F) -> Result<()>
+where
+    F: FnOnce(&mut BufWriter<File>) -> std::io::Result<()>,
+{
+    let (tmp, path) = (pending.tmp(), pending.path());
+    let file = File::create(tmp).map_err(|e| Error::io(tmp, e))?;
+    let mut w = BufWriter::new(file);
+    fill(&mut w).map_err(|e| Error::io(path, e))?;
+    w.flush().map_err(|e| Error::io(path, e))
 }
 
 /// A path made absolute with `..` and symbolic links resolved, also for a file that does not

@@ -61,14 +61,11 @@ pub const FRAME_INTERVAL: Range = Range {
     slips: &[(1e-6, "µs"), (1e-9, "ns"), (1e-3, "ms")],
 };
 
-/// Duration of a velocity or displacement record (last time − first time).
+/// Duration of a velocity or displacement record (last time − first time): the range and
+/// slips of [`FRAME_INTERVAL`].
 pub const RECORD_SPAN: Range = Range {
     name: "record duration",
-    unit: "s",
-    min: 1e-9,
-    max: 1e-3,
-    range_text: "1 ns – 1 ms",
-    slips: &[(1e-6, "µs"), (1e-9, "ns"), (1e-3, "ms")],
+    ..FRAME_INTERVAL
 };
 
 /// Plateau free-surface (or particle) velocity.

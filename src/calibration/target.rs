@@ -131,7 +131,8 @@ impl Target {
         (outer, self.marker_hole_diameter.unwrap_or(0.5 * outer))
     }
 
-    fn validate_hollow(&self) -> Result<()> {
+    /// The spacing and the dot diameter (both marker styles).
+    fn validate_pitch(&self) -> Result<()> {
         if !(self.spacing > 0.0 && self.spacing.is_finite()) {
             return Err(Error::invalid("target.spacing", "must be > 0 (metres)"));
         }
@@ -141,6 +142,11 @@ impl Target {
                 "must be > 0 and smaller than the spacing (metres)",
             ));
         }
+        Ok(())
+    }
+
+    fn validate_hollow(&self) -> Result<()> {
+        self.validate_pitch()?;
         let (Some(xo), Some(yo)) = (self.x_marker_offset, self.y_marker_offset) else {
             return Err(Error::invalid(
                 "target",
@@ -207,15 +213,7 @@ impl Target {
                 ),
             ));
         }
-        if !(self.spacing > 0.0 && self.spacing.is_finite()) {
-            return Err(Error::invalid("target.spacing", "must be > 0 (metres)"));
-        }
-        if !(self.dot_diameter > 0.0 && self.dot_diameter < self.spacing) {
-            return Err(Error::invalid(
-                "target.dot_diameter",
-                "must be > 0 and smaller than the spacing (metres)",
-            ));
-        }
+        self.validate_pitch()?;
         if !self.markers.is_empty() {
             let Some(md) = self.marker_diameter else {
                 return Err(Error::invalid(

@@ -36,7 +36,7 @@ use crate::calibration::camera::CalibrationFile;
 use crate::calibration::{calibrate_dir, CalibrationConfig, Target};
 use crate::pipeline::{process, ProcessConfig};
 use crate::report::{report, ReportConfig, TruthChoice};
-use crate::synthetic::experiment::{synth_experiment, Experiment, SynthOptions};
+use crate::synthetic::experiment::{synth_experiment, Experiment, SynthOptions, SynthSummary};
 use crate::synthetic::scene::RenderScene;
 use crate::synthetic::validate::{self, FieldErrors};
 use crate::{Error, Result};
@@ -370,8 +370,51 @@ fn meso_errors(stats: &Value) -> MesoErrors {
     }
 }
 
-fn mkdir(p: &Path) -> Result<()> {
+pub(crate) fn mkdir(p: &Path) -> Result<()> {
     std::fs::create_dir_all(p).map_err(|e| Error::io(p, e))
+}
+
+/// Render the experiment `exp` (read from the scene file `scene`, whose text is `text`) into
+/// `expdir` once, with the default synth options; shared with `sweep`.
+pub(crate) fn render_experiment(
+    exp: &Experiment,
+    text: &str,
+    scene: &Path,
+    expdir: &Path,
+    progress: bool,
+) -> Result<SynthSummary> {
+    synth_experiment(
+        exp,
+        text,
+        scene,
+        expdir,
+        &SynthOptions {
+            show_progress: progress,
+            ..SynthOptions::default()
+        },
+    )
+}
+
+/// The dot-grid target the scene's `[calibration]` block names (relative to the scene
+/// file's folder); shared with `sweep`.
+pub(crate) fn scene_target(scene_path: &Path, scene: &RenderScene) -> Result<Target> {
+    scene
+        .calibration
+        .as_ref()
+        .ok_or_else(|| Error::format(scene_path, "no [calibration] block"))?
+        .load_target(scene_path)
+}
+
+/// The closed loop's calibration settings: the defaults, as `shockdic calibrate
+/// --fix-principal-point`; shared with `sweep`.
+pub(crate) fn loop_calibration_config(progress: bool) -> CalibrationConfig {
+    let mut ccfg = CalibrationConfig {
+        show_progress: progress,
+        ..CalibrationConfig::default()
+    };
+    // The study's narrow field of view (≈ 1.7°) cannot determine the principal point.
+    ccfg.bundle.fix_principal_point = true;
+    ccfg
 }
 
 /// Run the closed loop of `cfg` (see the module docs) and write `demo.json` and `demo.md`.
@@ -388,39 +431,13 @@ pub fn demo(cfg: &DemoConfig) -> Result<DemoReport> {
     let (exp, text) = Experiment::from_file(&cfg.scene, cfg.progress)?;
     let solver_s = t.elapsed().as_secs_f64();
     let t = Instant::now();
-    let synth = synth_experiment(
-        &exp,
-        &text,
-        &cfg.scene,
-        &expdir,
-        &SynthOptions {
-            show_progress: cfg.progress,
-            ..SynthOptions::default()
-        },
-    )?;
+    let synth = render_experiment(&exp, &text, &cfg.scene, &expdir, cfg.progress)?;
     let render_s = t.elapsed().as_secs_f64();
 
     // calibrate: from the rendered views only, as `shockdic calibrate --fix-principal-point`.
     let t = Instant::now();
-    let cal = scene
-        .calibration
-        .as_ref()
-        .ok_or_else(|| Error::format(&cfg.scene, "no [calibration] block"))?;
-    let target_path = if cal.target.is_absolute() {
-        cal.target.clone()
-    } else {
-        cfg.scene
-            .parent()
-            .unwrap_or(Path::new("."))
-            .join(&cal.target)
-    };
-    let target = Target::load(&target_path).map_err(|e| e.in_file(&cfg.scene))?;
-    let mut ccfg = CalibrationConfig {
-        show_progress: cfg.progress,
-        ..CalibrationConfig::default()
-    };
-    // The study's narrow field of view (≈ 1.7°) cannot determine the principal point.
-    ccfg.bundle.fix_principal_point = true;
+    let target = scene_target(&cfg.scene, &scene)?;
+    let ccfg = loop_calibration_config(cfg.progress);
     let calib = calibrate_dir(&expdir.join("calib"), &target, &ccfg)?;
     let calib_path = expdir.join("calib.json");
     calib.save(&calib_path)?;

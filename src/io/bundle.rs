@@ -859,18 +859,29 @@ mod h5 {
             .map_err(|e| Error::format(path, format!("string `{s}` cannot be stored: {e}")))
     }
 
+    /// A new scalar attribute `name` of `loc` (the caller removes an earlier one).
+    fn scalar_attr<T: hdf5::H5Type>(
+        loc: &hdf5::Location,
+        path: &Path,
+        name: &str,
+        value: &T,
+    ) -> Result<()> {
+        let err = h5err(path, name);
+        loc.new_attr::<T>()
+            .shape(())
+            .create(name)
+            .map_err(&err)?
+            .write_scalar(value)
+            .map_err(&err)
+    }
+
     fn str_attr(loc: &hdf5::Location, path: &Path, name: &str, value: &str) -> Result<()> {
         let v = text(path, value)?;
         let err = h5err(path, name);
         if loc.attr(name).is_ok() {
             loc.delete_attr(name).map_err(&err)?;
         }
-        loc.new_attr::<VarLenUnicode>()
-            .shape(())
-            .create(name)
-            .map_err(&err)?
-            .write_scalar(&v)
-            .map_err(&err)
+        scalar_attr(loc, path, name, &v)
     }
 
     /// The `.h5` back end (see the module docs for the layout). The file is written under a
@@ -901,15 +912,7 @@ mod h5 {
             let pending = PendingFile::new(&path);
             let file =
                 hdf5::File::create(pending.tmp()).map_err(h5err(&path, "cannot create file"))?;
-            {
-                let err = h5err(&path, H5_VERSION_ATTR);
-                file.new_attr::<i64>()
-                    .shape(())
-                    .create(H5_VERSION_ATTR)
-                    .map_err(&err)?
-                    .write_scalar(&i64::from(BUNDLE_VERSION))
-                    .map_err(&err)?;
-            }
+            scalar_attr(&file, &path, H5_VERSION_ATTR, &i64::from(BUNDLE_VERSION))?;
             Ok(H5BundleWriter {
                 path,
                 open: Some((file, pending)),
@@ -985,27 +988,9 @@ mod h5 {
                 }
                 match value {
                     AttrValue::Text(s) => str_attr(file, path, name, &s),
-                    AttrValue::Float(v) => file
-                        .new_attr::<f64>()
-                        .shape(())
-                        .create(name)
-                        .map_err(&err)?
-                        .write_scalar(&v)
-                        .map_err(&err),
-                    AttrValue::Int(v) => file
-                        .new_attr::<i64>()
-                        .shape(())
-                        .create(name)
-                        .map_err(&err)?
-                        .write_scalar(&v)
-                        .map_err(&err),
-                    AttrValue::Bool(v) => file
-                        .new_attr::<bool>()
-                        .shape(())
-                        .create(name)
-                        .map_err(&err)?
-                        .write_scalar(&v)
-                        .map_err(&err),
+                    AttrValue::Float(v) => scalar_attr(file, path, name, &v),
+                    AttrValue::Int(v) => scalar_attr(file, path, name, &v),
+                    AttrValue::Bool(v) => scalar_attr(file, path, name, &v),
                 }
             })
         }

@@ -19,7 +19,7 @@
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use super::stack::{check_one_kind, file_name, image_files, natural_cmp};
+use super::stack::{check_one_kind, file_name, image_files, natural_cmp, some_image_files};
 use super::FrameStack;
 use crate::error::{Error, Result};
 
@@ -174,17 +174,12 @@ fn no_layout(dir: &Path) -> Result<()> {
 
 /// Split the image files of `dir` into the two cameras by suffix and pair them by frame name.
 fn split_by_suffix(dir: &Path, s: &[String; 2]) -> Result<[FrameStack; 2]> {
-    let (files, others) = image_files(dir)?;
-    if files.is_empty() {
-        return Err(Error::format(
-            dir,
-            format!(
-                "no image file (.tif/.tiff, .jpg/.jpeg, .png, .bmp) in this folder ({others} \
-                 other file(s)); the camera-suffix layout holds NAME{}.EXT and NAME{}.EXT here",
-                s[0], s[1]
-            ),
-        ));
-    }
+    let files = some_image_files(dir, || {
+        format!(
+            "the camera-suffix layout holds NAME{}.EXT and NAME{}.EXT here",
+            s[0], s[1]
+        )
+    })?;
     let mut cams: [BTreeMap<String, PathBuf>; 2] = [BTreeMap::new(), BTreeMap::new()];
     for f in files {
         let st = stem(&f);

@@ -181,6 +181,26 @@ impl Kind {
     }
 }
 
+/// [`image_files`], refusing a folder without any: the error counts the other files and
+/// ends with `layout`, what the folder should hold.
+pub(crate) fn some_image_files(
+    dir: &Path,
+    layout: impl FnOnce() -> String,
+) -> Result<Vec<PathBuf>> {
+    let (files, others) = image_files(dir)?;
+    if files.is_empty() {
+        return Err(Error::format(
+            dir,
+            format!(
+                "no image file (.tif/.tiff, .jpg/.jpeg, .png, .bmp) in this folder ({others} \
+                 other file(s)); {}",
+                layout()
+            ),
+        ));
+    }
+    Ok(files)
+}
+
 /// The image files of a folder (known extensions, not hidden), in natural order, and the
 /// number of other files.
 pub(crate) fn image_files(dir: &Path) -> Result<(Vec<PathBuf>, usize)> {
@@ -315,17 +335,9 @@ impl FrameStack {
     /// each TIFF file is used.
     pub fn open_folder(dir: impl AsRef<Path>) -> Result<Self> {
         let dir = dir.as_ref();
-        let (files, others) = image_files(dir)?;
-        if files.is_empty() {
-            return Err(Error::format(
-                dir,
-                format!(
-                    "no image file (.tif/.tiff, .jpg/.jpeg, .png, .bmp) in this folder ({others} \
-                     other file(s)); a frame stack is a folder of image files or one \
-                     multi-page TIFF"
-                ),
-            ));
-        }
+        let files = some_image_files(dir, || {
+            "a frame stack is a folder of image files or one multi-page TIFF".to_string()
+        })?;
         check_one_kind(dir, &files)?;
         Self::from_files(dir, files, None)
     }

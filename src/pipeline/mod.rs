@@ -175,6 +175,19 @@ pub struct StageTime {
     pub seconds: f64,
 }
 
+/// The stage log of a run: `stage(name, seconds, &mut timing)` appends a [`StageTime`] and
+/// reports it through `on_stage` (the CLI prints the timing lines from it).
+fn stage_clock(mut on_stage: impl FnMut(&StageTime)) -> impl FnMut(&str, f64, &mut Vec<StageTime>) {
+    move |name: &str, seconds: f64, timing: &mut Vec<StageTime>| {
+        let s = StageTime {
+            stage: name.into(),
+            seconds,
+        };
+        on_stage(&s);
+        timing.push(s);
+    }
+}
+
 /// The macroscale window.
 #[derive(Debug, Clone, Serialize)]
 pub struct WindowInfo {
@@ -331,7 +344,7 @@ fn process_inner(
     cfg: &ProcessConfig,
     reuse: Option<&Tracked>,
     keep: bool,
-    mut on_stage: impl FnMut(&StageTime),
+    on_stage: impl FnMut(&StageTime),
 ) -> Result<(ProcessSummary, Option<Tracked>)> {
     cfg.validate()?;
     let start = Instant::now();
@@ -415,14 +428,7 @@ fn process_inner(
     }
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let mut timing = Vec::new();
-    let mut stage = |name: &str, seconds: f64, timing: &mut Vec<StageTime>| {
-        let s = StageTime {
-            stage: name.into(),
-            seconds,
-        };
-        on_stage(&s);
-        timing.push(s);
-    };
+    let mut stage = stage_clock(on_stage);
 
     // 1–2. Tracking and triangulation (of the window's points only with --macro-only).
     let mut skipped = Vec::new();

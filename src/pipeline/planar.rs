@@ -24,7 +24,7 @@ use serde::Serialize;
 
 use super::status;
 use super::track::extrapolate;
-use super::{cube, median, write_json, ProcessConfig, StageTime};
+use super::{cube, median, stage_clock, write_json, ProcessConfig, StageTime};
 use crate::correlation::{correlate_prepared, CorrelationConfig, Field, PreparedReference};
 use crate::io::bundle::{create_bundle, AttrValue, DataView};
 use crate::kinematics::{velocities, DisplacementSeries, PointVelocityStatus, VelocityConfig};
@@ -104,7 +104,7 @@ pub fn process_2d(
     expdir: &Path,
     out: &Path,
     cfg: &ProcessConfig,
-    mut on_stage: impl FnMut(&StageTime),
+    on_stage: impl FnMut(&StageTime),
 ) -> Result<PlanarSummary> {
     cfg.validate()?;
     let start = Instant::now();
@@ -146,14 +146,7 @@ pub fn process_2d(
     }
     std::fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
     let mut timing = Vec::new();
-    let mut stage = |name: &str, seconds: f64, timing: &mut Vec<StageTime>| {
-        let s = StageTime {
-            stage: name.into(),
-            seconds,
-        };
-        on_stage(&s);
-        timing.push(s);
-    };
+    let mut stage = stage_clock(on_stage);
 
     // 1. Tracking of cam0.
     let nt = stack.len();

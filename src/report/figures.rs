@@ -156,13 +156,8 @@ fn chart(title: String, x: Axis, y: Axis, series: Vec<Series>) -> LineChart {
         x,
         y,
         series,
-        vlines: Vec::new(),
-        spans: Vec::new(),
-        notes: Vec::new(),
-        legend: LegendPos::Auto,
-        notes_pos: LegendPos::Auto,
-        labels: Vec::new(),
         size: (1000, 650),
+        ..LineChart::default()
     }
 }
 

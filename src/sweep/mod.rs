@@ -52,10 +52,11 @@ use serde::Serialize;
 use crate::calibration::camera::CalibrationFile;
 use crate::calibration::{calibrate_dir, CalibrationConfig, Target};
 use crate::correlation::{Interpolation, ShapeFunction};
+use crate::demo::{loop_calibration_config, mkdir, render_experiment, scene_target};
 use crate::kinematics::VelocitySmoothing;
 use crate::metrics::{MetricsConfig, ShockMetrics};
 use crate::pipeline::{process_reusing, ExperimentInfo, ProcessConfig, ProcessSummary, Tracked};
-use crate::synthetic::experiment::{synth_experiment, Experiment, SynthOptions};
+use crate::synthetic::experiment::Experiment;
 use crate::synthetic::scene::RenderScene;
 use crate::synthetic::validate;
 use crate::{Error, Result};
@@ -449,10 +450,6 @@ pub struct SweepSummary {
     pub outputs: Vec<PathBuf>,
 }
 
-fn mkdir(p: &Path) -> Result<()> {
-    std::fs::create_dir_all(p).map_err(|e| Error::io(p, e))
-}
-
 fn is_study(parameter: &str, value: &str) -> bool {
     matches!(
         (parameter, value),
@@ -779,16 +776,7 @@ fn prepare(
     if let Some(cal) = exp.scene.calibration.as_mut() {
         cal.views = cal.views.max(max_views);
     }
-    let synth = synth_experiment(
-        &exp,
-        &text,
-        &cfg.scene,
-        &expdir,
-        &SynthOptions {
-            show_progress: cfg.progress,
-            ..SynthOptions::default()
-        },
-    )?;
+    let synth = render_experiment(&exp, &text, &cfg.scene, &expdir, cfg.progress)?;
     if synth.calibration_views < info.views {
         return Err(Error::format(
             &cfg.scene,
@@ -831,30 +819,15 @@ fn prepare(
 }
 
 fn load_target(cfg: &SweepConfig, info: &SceneInfo) -> Result<Target> {
-    let cal = info
-        .scene
-        .calibration
-        .as_ref()
-        .ok_or_else(|| Error::format(&cfg.scene, "no [calibration] block"))?;
-    let path = if cal.target.is_absolute() {
-        cal.target.clone()
-    } else {
-        cfg.scene
-            .parent()
-            .unwrap_or(Path::new("."))
-            .join(&cal.target)
-    };
-    Target::load(&path).map_err(|e| e.in_file(&cfg.scene))
+    scene_target(&cfg.scene, &info.scene)
 }
 
+/// The demo's calibration settings (principal point fixed), without a progress bar.
 fn calibration_config(free_distortion: Option<[bool; 5]>) -> CalibrationConfig {
-    let mut c = CalibrationConfig::default();
-    // As the demo: the narrow field of view cannot determine the principal point.
-    c.bundle.fix_principal_point = true;
+    let mut c = loop_calibration_config(false);
     if let Some(m) = free_distortion {
         c.bundle.free_distortion = m;
     }
-    c.show_progress = false;
     c
 }
 

@@ -18,6 +18,7 @@ use rand_distr::{Distribution, Normal};
 use rand_xoshiro::Xoshiro256PlusPlus;
 use rayon::prelude::*;
 
+use super::photometry::gaussian_blur_truncated;
 use crate::calibration::camera::{Camera, Pose};
 use crate::calibration::target::Target;
 use crate::calibration::ViewImages;
@@ -252,7 +253,8 @@ pub fn render_view(
     });
     let mut img: Vec<f64> = cover.iter().map(|c| bg + (dot - bg) * c).collect();
     if cfg.blur_sigma_px > 0.0 {
-        img = gaussian_blur(&img, w, h, cfg.blur_sigma_px);
+        // The kernel is cut at 3 σ here (4 σ in the speckle frames' optics).
+        gaussian_blur_truncated(&mut img, w, h, cfg.blur_sigma_px, 3.0, true);
     }
     // Illumination.
     let (xc, yc) = ((w as f64 - 1.0) / 2.0, (h as f64 - 1.0) / 2.0);
@@ -276,39 +278,6 @@ pub fn render_view(
         }
     }
     Ok(frame)
-}
-
-/// Separable Gaussian blur with clamped borders.
-fn gaussian_blur(img: &[f64], w: usize, h: usize, sigma: f64) -> Vec<f64> {
-    let r = (3.0 * sigma).ceil() as isize;
-    let k: Vec<f64> = (-r..=r)
-        .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp())
-        .collect();
-    let sum: f64 = k.iter().sum();
-    let k: Vec<f64> = k.iter().map(|v| v / sum).collect();
-    let mut tmp = vec![0.0; w * h];
-    tmp.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-        for (x, out) in row.iter_mut().enumerate() {
-            let mut acc = 0.0;
-            for (j, kv) in k.iter().enumerate() {
-                let xx = (x as isize + j as isize - r).clamp(0, w as isize - 1) as usize;
-                acc += kv * img[y * w + xx];
-            }
-            *out = acc;
-        }
-    });
-    let mut out = vec![0.0; w * h];
-    out.par_chunks_mut(w).enumerate().for_each(|(y, row)| {
-        for (x, o) in row.iter_mut().enumerate() {
-            let mut acc = 0.0;
-            for (j, kv) in k.iter().enumerate() {
-                let yy = (y as isize + j as isize - r).clamp(0, h as isize - 1) as usize;
-                acc += kv * tmp[yy * w + x];
-            }
-            *o = acc;
-        }
-    });
-    out
 }
 
 /// A converging stereo rig: cam1 is cam0 rotated by `stereo_angle_deg` about the vertical

@@ -25,7 +25,7 @@
 //! → no microstructure.
 //! Displacements are relative to frame 0 (what DIC measures); velocities are absolute.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use indicatif::{ProgressBar, ProgressStyle};
 use nalgebra::{Matrix3, Vector2, Vector3};
@@ -38,7 +38,6 @@ use super::photometry::{expose, SensorConfig};
 use super::render::{CameraRays, RigCamera, Surface};
 use super::scene::RenderScene;
 use crate::calibration::camera::{CalibrationFile, Camera, Pose, StereoExtrinsics};
-use crate::calibration::target::Target;
 use crate::error::{Error, Result};
 use crate::io::bundle::{create_bundle, BundleFormat, DataView};
 use crate::io::tiff::write_frame_tiff;
@@ -548,15 +547,7 @@ pub fn synth_experiment(
     // frame is rendered.
     let mut calib_plan = None;
     if let Some(cal) = &exp.scene.calibration {
-        let tpath: PathBuf = if cal.target.is_absolute() {
-            cal.target.clone()
-        } else {
-            scene_path
-                .parent()
-                .unwrap_or(Path::new("."))
-                .join(&cal.target)
-        };
-        let target = Target::load(&tpath).map_err(|e| e.in_file(scene_path))?;
+        let target = cal.load_target(scene_path)?;
         let p0 = exp.rig[0].pose;
         let cameras: Vec<(Camera, Pose)> = exp
             .rig

@@ -17,6 +17,7 @@
 use rand::SeedableRng;
 use rand_distr::{Distribution, Normal, Poisson};
 use rand_xoshiro::Xoshiro256PlusPlus;
+use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::io::Frame;
@@ -99,36 +100,65 @@ impl SensorConfig {
 
 /// Separable Gaussian blur in place (σ in px; edges clamped).
 pub fn gaussian_blur(img: &mut [f64], width: usize, height: usize, sigma: f64) {
-    if sigma <= 0.0 {
+    gaussian_blur_truncated(img, width, height, sigma, 4.0, false);
+}
+
+/// [`gaussian_blur`] with the kernel cut at `radius_sigmas` σ (rounded up to whole pixels):
+/// a horizontal pass, then a vertical one; nothing for σ ≤ 0. `parallel` runs the rows of
+/// each pass in parallel (for one image at a time; the frames, rendered side by side, blur
+/// serially).
+pub(crate) fn gaussian_blur_truncated(
+    img: &mut [f64],
+    width: usize,
+    height: usize,
+    sigma: f64,
+    radius_sigmas: f64,
+    parallel: bool,
+) {
+    if sigma <= 0.0 || width == 0 {
         return;
     }
-    let r = (4.0 * sigma).ceil() as isize;
+    let r = (radius_sigmas * sigma).ceil() as isize;
     let mut k: Vec<f64> = (-r..=r)
         .map(|i| (-(i * i) as f64 / (2.0 * sigma * sigma)).exp())
         .collect();
     let s: f64 = k.iter().sum();
     k.iter_mut().for_each(|v| *v /= s);
+    let (w, h) = (width, height);
+    // Row `y` of one pass, along x (from the image) or along y (from the first pass).
+    let pass = |src: &[f64], y: usize, row: &mut [f64], along_y: bool| {
+        for (x, out) in row.iter_mut().enumerate() {
+            let mut acc = 0.0;
+            for (j, kv) in k.iter().enumerate() {
+                acc += kv
+                    * if along_y {
+                        let yy = (y as isize + j as isize - r).clamp(0, h as isize - 1) as usize;
+                        src[yy * w + x]
+                    } else {
+                        let xx = (x as isize + j as isize - r).clamp(0, w as isize - 1) as usize;
+                        src[y * w + xx]
+                    };
+            }
+            *out = acc;
+        }
+    };
     let mut tmp = vec![0.0; img.len()];
-    let (w, h) = (width as isize, height as isize);
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0.0;
-            for (j, kv) in k.iter().enumerate() {
-                let xx = (x + j as isize - r).clamp(0, w - 1);
-                acc += kv * img[(y * w + xx) as usize];
-            }
-            tmp[(y * w + x) as usize] = acc;
-        }
-    }
-    for y in 0..h {
-        for x in 0..w {
-            let mut acc = 0.0;
-            for (j, kv) in k.iter().enumerate() {
-                let yy = (y + j as isize - r).clamp(0, h - 1);
-                acc += kv * tmp[(yy * w + x) as usize];
-            }
-            img[(y * w + x) as usize] = acc;
-        }
+    if parallel {
+        let src: &[f64] = img;
+        tmp.par_chunks_mut(w)
+            .enumerate()
+            .for_each(|(y, row)| pass(src, y, row, false));
+        img.par_chunks_mut(w)
+            .enumerate()
+            .for_each(|(y, row)| pass(&tmp, y, row, true));
+    } else {
+        let src: &[f64] = img;
+        tmp.chunks_mut(w)
+            .enumerate()
+            .for_each(|(y, row)| pass(src, y, row, false));
+        img.chunks_mut(w)
+            .enumerate()
+            .for_each(|(y, row)| pass(&tmp, y, row, true));
     }
 }
 

@@ -54,6 +54,7 @@ use std::path::{Path, PathBuf};
 use serde::{Deserialize, Serialize};
 
 use super::motion::MotionSection;
+use crate::calibration::target::Target;
 use crate::error::{Error, Result};
 
 /// `[cameras]`.
@@ -193,6 +194,22 @@ pub struct CalibrationSection {
 
 fn default_tilt() -> f64 {
     35.0
+}
+
+impl CalibrationSection {
+    /// Load the target file of the scene file `scene_path` (a relative `target` is taken
+    /// from the scene file's folder); an error names the scene file.
+    pub fn load_target(&self, scene_path: &Path) -> Result<Target> {
+        let path = if self.target.is_absolute() {
+            self.target.clone()
+        } else {
+            scene_path
+                .parent()
+                .unwrap_or(Path::new("."))
+                .join(&self.target)
+        };
+        Target::load(&path).map_err(|e| e.in_file(scene_path))
+    }
 }
 
 /// The renderer's view of a scene file.

@@ -3,7 +3,9 @@
 //! real binary (so the peak memory in `process.json` is the process stage's alone), and
 //! compared with the rendered truth. Prints the wall time per stage, the peak memory and the
 //! accuracy figures. The rendered experiment is kept in `target/bench-process/` and reused
-//! when its scene has not changed (`rm -r target/bench-process` to re-render).
+//! when its scene has not changed (`rm -r target/bench-process` to re-render). Extra flags for
+//! `process` (for an A/B of one setting) come from `SHOCKDIC_BENCH_ARGS`, split at white space,
+//! e.g. `SHOCKDIC_BENCH_ARGS="--convergence-sigma 0" cargo bench --bench process`.
 use std::path::PathBuf;
 use std::process::Command;
 
@@ -47,6 +49,11 @@ fn main() {
         .arg("-o")
         .arg(&out)
         .args(["--subset", "21", "--step", "1"])
+        .args(
+            std::env::var("SHOCKDIC_BENCH_ARGS")
+                .unwrap_or_default()
+                .split_whitespace(),
+        )
         .status()
         .expect("run shockdic process");
     assert!(run.success(), "process failed");

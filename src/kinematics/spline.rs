@@ -122,12 +122,16 @@ pub struct SplineInfo {
     /// (at the interpolating end this means the data look noise-free; at the other end, a
     /// straight line fits as well as anything).
     pub at_bound: bool,
-    /// Number of factorisations done.
+    /// Number of λ values evaluated (the scan and the search; the scan's factorisations are
+    /// shared between records with the same times, see [`SplineWorkspace`]).
     pub evaluations: usize,
 }
 
 /// Buffers reused between fits, so that smoothing thousands of records allocates nothing
-/// per record once the workspace has grown to the record length.
+/// per record once the workspace has grown to the record length. It also keeps the λ scan's
+/// factorisations (which depend on the times and weights, not on the values): records with
+/// the same times and weights, fitted through one workspace, share them, with results
+/// identical to a fresh workspace's.
 #[derive(Debug, Default, Clone)]
 pub struct SplineWorkspace {
     x: Vec<f64>,
@@ -148,6 +152,32 @@ pub struct SplineWorkspace {
     u: Vec<f64>,
     gamma: Vec<f64>,
     g: Vec<f64>,
+    scan: ScanCache,
+}
+
+/// The λ scan's factorisations and traces, which depend on the times, the weights and the
+/// grid but not on `y`: records sharing their times (every point of a field over the same
+/// frames) reuse them, and each scan point then costs one banded solve. The results are
+/// bit for bit those of factorising afresh (the same operations on the same numbers).
+#[derive(Debug, Default, Clone)]
+struct ScanCache {
+    /// The scaled knot spacings, the normalised weights and the grid density it was built
+    /// for; empty when there is nothing cached.
+    h: Vec<f64>,
+    w: Vec<f64>,
+    grid_per_decade: usize,
+    /// Per scan point that factorised: `d`, `l1`, `l2` (m values each, in that order).
+    factors: Vec<f64>,
+    /// Per scan point that factorised: `tr A`.
+    edf: Vec<f64>,
+    /// λ values tried: the points that factorised, plus one if the scan ended at a failure.
+    attempts: usize,
+}
+
+impl ScanCache {
+    fn matches(&self, h: &[f64], w: &[f64], grid_per_decade: usize) -> bool {
+        !self.h.is_empty() && self.grid_per_decade == grid_per_decade && self.h == h && self.w == w
+    }
 }
 
 impl SplineWorkspace {
@@ -287,29 +317,26 @@ pub fn smooth_into(
             let lo = (lam_star * 1e-4).log10();
             let hi = (10.0 * nf).log10().max(lo + 2.0);
             let steps = ((hi - lo) * cfg.grid_per_decade as f64).ceil() as usize;
-            let mut evals = 0usize;
             let mut best = (f64::INFINITY, 0usize, lo);
-            // At very large λ the pentadiagonal system inherits the n⁴ condition number of
-            // the fourth-difference operator and the factorisation can lose positive
-            // definiteness in floating point (seen for n ≳ 10⁵). Such λ are far past any
-            // useful smoothing for records that long: they end the scan.
-            let mut last = steps;
-            for k in 0..=steps {
-                let ll = lo + (hi - lo) * k as f64 / steps as f64;
-                evals += 1;
-                let (rss, edf) = match evaluate(ws, y, 10f64.powf(ll), true) {
-                    Ok(v) => v,
-                    Err(e) if k == 0 => return Err(e),
-                    Err(_) => {
-                        last = k - 1;
-                        break;
-                    }
-                };
-                let v = score(rss, edf);
+            let grid_ll = |k: usize| lo + (hi - lo) * k as f64 / steps as f64;
+            if !ws.scan.matches(&ws.h, &ws.w, cfg.grid_per_decade) {
+                build_scan(ws, steps, grid_ll, cfg.grid_per_decade)?;
+            }
+            let mut evals = ws.scan.attempts;
+            let done = ws.scan.edf.len();
+            for k in 0..done {
+                let lx = 10f64.powf(grid_ll(k));
+                let f = &ws.scan.factors[3 * m * k..3 * m * (k + 1)];
+                ws.d.copy_from_slice(&f[..m]);
+                ws.l1.copy_from_slice(&f[m..2 * m]);
+                ws.l2.copy_from_slice(&f[2 * m..]);
+                let rss = solve(ws, y, lx);
+                let v = score(rss, ws.scan.edf[k]);
                 if v < best.0 {
-                    best = (v, k, ll);
+                    best = (v, k, grid_ll(k));
                 }
             }
+            let last = done - 1;
             let hi = lo + (hi - lo) * last as f64 / steps as f64;
             let dl = (hi - lo) / last.max(1) as f64;
             let at_bound = best.1 == 0 || best.1 == last;
@@ -573,11 +600,65 @@ fn setup(ws: &mut SplineWorkspace, t: &[f64], y: &[f64], weights: Option<&[f64]>
     }
 }
 
+/// Factorise `B = R + λM` at every point of the λ scan (`grid_ll(k)`, k = 0 … steps, log10 of
+/// the scaled λ) and keep the factors and traces in `ws.scan`. At very large λ the
+/// pentadiagonal system inherits the n⁴ condition number of the fourth-difference operator
+/// and the factorisation can lose positive definiteness in floating point (seen for
+/// n ≳ 10⁵); such λ are far past any useful smoothing for records that long: they end the
+/// scan. A failure at the first point is an error.
+fn build_scan(
+    ws: &mut SplineWorkspace,
+    steps: usize,
+    grid_ll: impl Fn(usize) -> f64,
+    grid_per_decade: usize,
+) -> Result<()> {
+    let m = ws.d.len();
+    let n = m + 2;
+    let mut scan = std::mem::take(&mut ws.scan);
+    scan.h.clear();
+    scan.factors.clear();
+    scan.edf.clear();
+    scan.attempts = 0;
+    for k in 0..=steps {
+        let lx = 10f64.powf(grid_ll(k));
+        scan.attempts += 1;
+        match factorise(ws, lx) {
+            Ok(()) => {}
+            Err(e) if k == 0 => {
+                ws.scan = scan;
+                return Err(e);
+            }
+            Err(_) => break,
+        }
+        scan.factors.extend_from_slice(&ws.d);
+        scan.factors.extend_from_slice(&ws.l1);
+        scan.factors.extend_from_slice(&ws.l2);
+        scan.edf.push(trace(ws, n, lx));
+    }
+    scan.h.extend_from_slice(&ws.h);
+    scan.w.clear();
+    scan.w.extend_from_slice(&ws.w);
+    scan.grid_per_decade = grid_per_decade;
+    ws.scan = scan;
+    Ok(())
+}
+
 /// Factorise `B = R + λM`, solve for γ and g, and return `(Σ w r², tr A)`; the trace only
 /// when `want_trace` (otherwise NaN).
 fn evaluate(ws: &mut SplineWorkspace, y: &[f64], lx: f64, want_trace: bool) -> Result<(f64, f64)> {
-    let n = y.len();
-    let m = n - 2;
+    factorise(ws, lx)?;
+    let rss = solve(ws, y, lx);
+    let edf = if want_trace {
+        trace(ws, y.len(), lx)
+    } else {
+        f64::NAN
+    };
+    Ok((rss, edf))
+}
+
+/// Banded LDLᵀ of `B = R + λM` into `ws.d`, `ws.l1`, `ws.l2`.
+fn factorise(ws: &mut SplineWorkspace, lx: f64) -> Result<()> {
+    let m = ws.d.len();
     // Banded LDLᵀ of the pentadiagonal B.
     for i in 0..m {
         let b0 = ws.r0[i] + lx * ws.m0[i];
@@ -609,6 +690,12 @@ fn evaluate(ws: &mut SplineWorkspace, y: &[f64], lx: f64, want_trace: bool) -> R
         ws.l1[i] = l1 / d;
         ws.l2[i] = b2 / d;
     }
+    Ok(())
+}
+
+/// With `B` factorised: solve for γ and g and return `Σ w r²`.
+fn solve(ws: &mut SplineWorkspace, y: &[f64], lx: f64) -> f64 {
+    let m = ws.d.len();
     // Forward, diagonal and backward substitution.
     for i in 0..m {
         let mut u = ws.qty[i];
@@ -647,9 +734,12 @@ fn evaluate(ws: &mut SplineWorkspace, y: &[f64], lx: f64, want_trace: bool) -> R
         ws.g[i] = g;
         rss += ws.w[i] * (yi - g) * (yi - g);
     }
-    if !want_trace {
-        return Ok((rss, f64::NAN));
-    }
+    rss
+}
+
+/// With `B` factorised: `tr A = n − λ tr(B⁻¹ M)`.
+fn trace(ws: &SplineWorkspace, n: usize, lx: f64) -> f64 {
+    let m = ws.d.len();
     // Central band of B⁻¹ (Hutchinson & de Hoog 1985) and tr(B⁻¹ M).
     let (mut s0n, mut s0nn, mut s1n) = (0.0, 0.0, 0.0); // S[i+1][i+1], S[i+2][i+2], S[i+1][i+2]
     let mut tr = 0.0;
@@ -664,8 +754,7 @@ fn evaluate(ws: &mut SplineWorkspace, y: &[f64], lx: f64, want_trace: bool) -> R
         s0n = s0;
         s1n = s1;
     }
-    let edf = n as f64 - lx * tr;
-    Ok((rss, edf))
+    n as f64 - lx * tr
 }
 
 #[cfg(test)]
@@ -758,5 +847,75 @@ mod tests {
             "{fd} vs {}",
             r[i]
         );
+    }
+
+    /// The λ scan's shared factorisations give, bit for bit, what factorising afresh gives:
+    /// per scan point against `evaluate`, and per record through one reused workspace (with
+    /// the times, the weights and the grid changing in between) against a fresh workspace.
+    #[test]
+    fn shared_scan_factorisations_change_nothing() {
+        let mut rng = 0x2545_f491_4f6c_dd1du64;
+        let mut noise = || {
+            rng ^= rng << 13;
+            rng ^= rng >> 7;
+            rng ^= rng << 17;
+            (rng >> 11) as f64 / (1u64 << 53) as f64 - 0.5
+        };
+        let even: Vec<f64> = (0..64).map(|i| i as f64 * 1e-7).collect();
+        let uneven: Vec<f64> = (0..64)
+            .map(|i| i as f64 * 1e-7 + (i % 3) as f64 * 2e-8)
+            .collect();
+        let weights: Vec<f64> = (0..64).map(|i| 1.0 + (i % 5) as f64 * 0.25).collect();
+        let mut records = Vec::new();
+        for r in 0..12 {
+            let t = if r % 4 == 3 { &uneven } else { &even };
+            let y: Vec<f64> = t
+                .iter()
+                .map(|x| 1e-6 * (x * 3e6 + r as f64).tanh() + 2e-8 * noise())
+                .collect();
+            let w = (r % 5 == 4).then_some(weights.as_slice());
+            let grid = if r == 7 { 5 } else { 3 };
+            records.push((t.clone(), y, w, grid));
+        }
+        let mut shared = SplineWorkspace::new();
+        for (t, y, w, grid) in &records {
+            let cfg = SplineConfig {
+                grid_per_decade: *grid,
+                ..SplineConfig::default()
+            };
+            let n = t.len();
+            let (mut v1, mut r1) = (vec![0.0; n], vec![0.0; n]);
+            let (mut v2, mut r2) = (vec![0.0; n], vec![0.0; n]);
+            let a = smooth_into(t, y, *w, &cfg, &mut shared, &mut v1, &mut r1).unwrap();
+            let mut fresh = SplineWorkspace::new();
+            let b = smooth_into(t, y, *w, &cfg, &mut fresh, &mut v2, &mut r2).unwrap();
+            assert_eq!(a, b);
+            assert_eq!(v1, v2);
+            assert_eq!(r1, r2);
+            // Each scan point: the cached factors' solve and trace against `evaluate`.
+            let m = n - 2;
+            for (k, &edf) in shared.scan.edf.iter().enumerate() {
+                let f = shared.scan.factors[3 * m * k..3 * m * (k + 1)].to_vec();
+                let mut check = shared.clone();
+                check.d.copy_from_slice(&f[..m]);
+                check.l1.copy_from_slice(&f[m..2 * m]);
+                check.l2.copy_from_slice(&f[2 * m..]);
+                // The scan's λ, recovered from the grid as `smooth_into` builds it.
+                let tr_r: f64 = check.r0[..m].iter().sum();
+                let tr_m: f64 = check.m0[..m].iter().sum();
+                let lo = (tr_r / tr_m * 1e-4).log10();
+                let hi = (10.0 * n as f64).log10().max(lo + 2.0);
+                let steps = ((hi - lo) * *grid as f64).ceil() as usize;
+                let lx = 10f64.powf(lo + (hi - lo) * k as f64 / steps as f64);
+                let mut again = shared.clone();
+                let (rss, edf_again) = evaluate(&mut again, y, lx, true).unwrap();
+                assert_eq!(again.d, check.d, "scan point {k}");
+                assert_eq!(again.l1, check.l1);
+                assert_eq!(again.l2, check.l2);
+                assert_eq!(edf, edf_again, "scan point {k}");
+                assert_eq!(solve(&mut check, y, lx), rss, "scan point {k}");
+            }
+            assert!(!shared.scan.edf.is_empty());
+        }
     }
 }

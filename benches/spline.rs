@@ -1,7 +1,9 @@
 //! Throughput of the smoothing spline on study-like records (128 samples at 100 ns), as the
 //! full-field pipeline uses it: one workspace reused across records.
 use criterion::{criterion_group, criterion_main, Criterion, Throughput};
-use shockdic::kinematics::{smooth_into, Smoothing, SplineConfig, SplineWorkspace};
+use shockdic::kinematics::{
+    smooth_into, smooth_many_into, Smoothing, SplineConfig, SplineWorkspace,
+};
 
 fn record(k: usize) -> (Vec<f64>, Vec<f64>) {
     let t: Vec<f64> = (0..128).map(|i| i as f64 * 100e-9).collect();
@@ -19,7 +21,8 @@ fn record(k: usize) -> (Vec<f64>, Vec<f64>) {
 }
 
 fn bench(c: &mut Criterion) {
-    let records: Vec<_> = (0..64).map(record).collect();
+    // 63 records: a multiple of three for the side-by-side group.
+    let records: Vec<_> = (0..63).map(record).collect();
     let mut group = c.benchmark_group("spline_128_samples");
     group.throughput(Throughput::Elements(records.len() as u64));
     for (name, smoothing) in [
@@ -40,6 +43,31 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
+    // The three displacement components of a point, as `process` fits them: side by side.
+    let cfg = SplineConfig::default();
+    group.bench_function("gcv_three_side_by_side", |b| {
+        let mut ws = SplineWorkspace::new();
+        let mut v = [vec![0.0; 128], vec![0.0; 128], vec![0.0; 128]];
+        let mut r = [vec![0.0; 128], vec![0.0; 128], vec![0.0; 128]];
+        b.iter(|| {
+            for k in records.chunks_exact(3) {
+                let [v0, v1, v2] = &mut v;
+                let [r0, r1, r2] = &mut r;
+                let out = smooth_many_into(
+                    &k[0].0,
+                    [&k[0].1, &k[1].1, &k[2].1],
+                    None,
+                    [&cfg, &cfg, &cfg],
+                    &mut ws,
+                    [v0, v1, v2],
+                    [r0, r1, r2],
+                );
+                for o in out {
+                    o.expect("spline");
+                }
+            }
+        })
+    });
     group.finish();
 }
 

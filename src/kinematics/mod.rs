@@ -8,7 +8,8 @@ pub mod spline;
 pub mod velocity;
 
 pub use spline::{
-    smooth, smooth_into, Smoothing, SplineConfig, SplineFit, SplineInfo, SplineWorkspace,
+    smooth, smooth_into, smooth_many_into, Smoothing, SplineConfig, SplineFit, SplineInfo,
+    SplineWorkspace,
 };
 pub use velocity::{
     velocities, DisplacementSeries, PointVelocityStatus, Velocities, VelocityConfig,

@@ -153,6 +153,15 @@ pub struct SplineWorkspace {
     gamma: Vec<f64>,
     g: Vec<f64>,
     scan: ScanCache,
+    /// Scratch of [`smooth_many_into`]: per scan point, each record's `Σ w r²`, and the
+    /// records' `Qᵀy`, forward and backward substitutions, interleaved.
+    grid_rss: Vec<f64>,
+    /// The times and weights `setup` last prepared for (`setup_w` empty: no weights).
+    setup_t: Vec<f64>,
+    setup_w: Vec<f64>,
+    qty_many: Vec<f64>,
+    u_many: Vec<f64>,
+    gamma_many: Vec<f64>,
 }
 
 /// The λ scan's factorisations and traces, which depend on the times, the weights and the
@@ -168,8 +177,9 @@ struct ScanCache {
     grid_per_decade: usize,
     /// Per scan point that factorised: `d`, `l1`, `l2` (m values each, in that order).
     factors: Vec<f64>,
-    /// Per scan point that factorised: `tr A`.
+    /// Per scan point that factorised: `tr A`, and the scaled λ.
     edf: Vec<f64>,
+    lx: Vec<f64>,
     /// λ values tried: the points that factorised, plus one if the scan ended at a failure.
     attempts: usize,
 }
@@ -263,6 +273,173 @@ pub fn smooth_into(
     value: &mut [f64],
     rate: &mut [f64],
 ) -> Result<SplineInfo> {
+    smooth_record(t, y, weights, cfg, ws, value, rate, None)
+}
+
+/// Smooth `R` records that share their times and weights (the three displacement components
+/// of one point), each with its own configuration, into `values[r]` and `rates[r]`. The
+/// results are bit for bit those of `R` calls of [`smooth_into`]; the λ scan's banded solves
+/// of the records run interleaved (independent recursions side by side), which is faster.
+/// The records must share `grid_per_decade` for the interleaving; otherwise (or for fixed
+/// λ) they are fitted one by one.
+#[allow(clippy::too_many_arguments)]
+pub fn smooth_many_into<const R: usize>(
+    t: &[f64],
+    ys: [&[f64]; R],
+    weights: Option<&[f64]>,
+    cfgs: [&SplineConfig; R],
+    ws: &mut SplineWorkspace,
+    values: [&mut [f64]; R],
+    rates: [&mut [f64]; R],
+) -> [Result<SplineInfo>; R] {
+    let shared = R > 1
+        && cfgs.iter().all(|c| {
+            !matches!(c.smoothing, Smoothing::Fixed(_))
+                && c.grid_per_decade == cfgs[0].grid_per_decade
+                && c.validate().is_ok()
+        })
+        && ys.iter().all(|y| check_record(t, y, weights).is_ok());
+    let lanes = shared
+        .then(|| grid_residuals(t, ys, weights, cfgs[0].grid_per_decade, ws))
+        .and_then(|r| r.ok())
+        .is_some();
+    let mut values = values.into_iter();
+    let mut rates = rates.into_iter();
+    std::array::from_fn(|r| {
+        let (value, rate) = (values.next(), rates.next());
+        match (value, rate) {
+            (Some(value), Some(rate)) => smooth_record(
+                t,
+                ys[r],
+                weights,
+                cfgs[r],
+                ws,
+                value,
+                rate,
+                lanes.then_some((r, R)),
+            ),
+            _ => unreachable!("R values and R rates"),
+        }
+    })
+}
+
+/// Fill `ws.grid_rss` with every record's residual sum at every scan point (`R` per point),
+/// building the scan if needed.
+fn grid_residuals<const R: usize>(
+    t: &[f64],
+    ys: [&[f64]; R],
+    weights: Option<&[f64]>,
+    grid_per_decade: usize,
+    ws: &mut SplineWorkspace,
+) -> Result<()> {
+    let n = t.len();
+    let m = n - 2;
+    setup(ws, t, ys[0], weights);
+    let (lo, hi, steps) = scan_range(ws, n, grid_per_decade);
+    if !ws.scan.matches(&ws.h, &ws.w, grid_per_decade) {
+        let grid_ll = |k: usize| lo + (hi - lo) * k as f64 / steps as f64;
+        build_scan(ws, steps, grid_ll, grid_per_decade)?;
+    }
+    let SplineWorkspace {
+        qa,
+        qb,
+        qc,
+        w,
+        scan,
+        grid_rss,
+        qty_many,
+        u_many,
+        gamma_many,
+        ..
+    } = ws;
+    for v in [&mut *qty_many, &mut *u_many, &mut *gamma_many] {
+        v.clear();
+        v.resize(m * R, 0.0);
+    }
+    for j in 0..m {
+        for (r, y) in ys.iter().enumerate() {
+            qty_many[j * R + r] = qa[j] * y[j] + qb[j] * y[j + 1] + qc[j] * y[j + 2];
+        }
+    }
+    grid_rss.clear();
+    for (k, &lx) in scan.lx.iter().enumerate() {
+        let f = &scan.factors[3 * m * k..3 * m * (k + 1)];
+        let (d, l1, l2) = (&f[..m], &f[m..2 * m], &f[2 * m..]);
+        // The operations of `solve`, lane by lane, in the same order.
+        for i in 0..m {
+            for r in 0..R {
+                let mut u = qty_many[i * R + r];
+                if i >= 1 {
+                    u -= l1[i - 1] * u_many[(i - 1) * R + r];
+                }
+                if i >= 2 {
+                    u -= l2[i - 2] * u_many[(i - 2) * R + r];
+                }
+                u_many[i * R + r] = u;
+            }
+        }
+        for i in (0..m).rev() {
+            for r in 0..R {
+                let mut gm = u_many[i * R + r] / d[i];
+                if i + 1 < m {
+                    gm -= l1[i] * gamma_many[(i + 1) * R + r];
+                }
+                if i + 2 < m {
+                    gm -= l2[i] * gamma_many[(i + 2) * R + r];
+                }
+                gamma_many[i * R + r] = gm;
+            }
+        }
+        let mut rss = [0.0f64; R];
+        for i in 0..n {
+            for r in 0..R {
+                let mut qg = 0.0;
+                if i < m {
+                    qg += qa[i] * gamma_many[i * R + r];
+                }
+                if i >= 1 && i - 1 < m {
+                    qg += qb[i - 1] * gamma_many[(i - 1) * R + r];
+                }
+                if i >= 2 && i - 2 < m {
+                    qg += qc[i - 2] * gamma_many[(i - 2) * R + r];
+                }
+                let yi = ys[r][i];
+                let g = yi - lx * qg / w[i];
+                rss[r] += w[i] * (yi - g) * (yi - g);
+            }
+        }
+        grid_rss.extend_from_slice(&rss);
+    }
+    Ok(())
+}
+
+/// The λ scan's range in log10 of the scaled λ and its number of steps: from well inside
+/// interpolation (10⁻⁴ of the λ at which data fidelity and roughness weigh alike) to well
+/// beyond the straight line.
+fn scan_range(ws: &SplineWorkspace, n: usize, grid_per_decade: usize) -> (f64, f64, usize) {
+    let m = n - 2;
+    let tr_r: f64 = ws.r0[..m].iter().sum();
+    let tr_m: f64 = ws.m0[..m].iter().sum();
+    let lam_star = tr_r / tr_m;
+    let lo = (lam_star * 1e-4).log10();
+    let hi = (10.0 * n as f64).log10().max(lo + 2.0);
+    let steps = ((hi - lo) * grid_per_decade as f64).ceil() as usize;
+    (lo, hi, steps)
+}
+
+/// [`smooth_into`], with the scan's residual sums taken from lane `lane.0` of the `lane.1`
+/// records in `ws.grid_rss` (filled by [`grid_residuals`] for these times and this `y`).
+#[allow(clippy::too_many_arguments)]
+fn smooth_record(
+    t: &[f64],
+    y: &[f64],
+    weights: Option<&[f64]>,
+    cfg: &SplineConfig,
+    ws: &mut SplineWorkspace,
+    value: &mut [f64],
+    rate: &mut [f64],
+    lane: Option<(usize, usize)>,
+) -> Result<SplineInfo> {
     cfg.validate()?;
     let n = t.len();
     check_record(t, y, weights)?;
@@ -309,28 +486,31 @@ pub fn smooth_into(
                     Some(s2) => rss / nf - s2 + 2.0 * s2 * edf / nf,
                 }
             };
-            // Scale of λ at which data fidelity and roughness weigh alike, then a range
-            // from well inside interpolation to well beyond the straight line.
-            let tr_r: f64 = ws.r0[..m].iter().sum();
-            let tr_m: f64 = ws.m0[..m].iter().sum();
-            let lam_star = tr_r / tr_m;
-            let lo = (lam_star * 1e-4).log10();
-            let hi = (10.0 * nf).log10().max(lo + 2.0);
-            let steps = ((hi - lo) * cfg.grid_per_decade as f64).ceil() as usize;
+            let (lo, hi, steps) = scan_range(ws, n, cfg.grid_per_decade);
             let mut best = (f64::INFINITY, 0usize, lo);
             let grid_ll = |k: usize| lo + (hi - lo) * k as f64 / steps as f64;
+            let mut lane = lane;
             if !ws.scan.matches(&ws.h, &ws.w, cfg.grid_per_decade) {
                 build_scan(ws, steps, grid_ll, cfg.grid_per_decade)?;
+                lane = None;
             }
             let mut evals = ws.scan.attempts;
             let done = ws.scan.edf.len();
+            if lane.is_some_and(|(r, lanes)| r >= lanes || ws.grid_rss.len() != done * lanes) {
+                lane = None;
+            }
             for k in 0..done {
-                let lx = 10f64.powf(grid_ll(k));
-                let f = &ws.scan.factors[3 * m * k..3 * m * (k + 1)];
-                ws.d.copy_from_slice(&f[..m]);
-                ws.l1.copy_from_slice(&f[m..2 * m]);
-                ws.l2.copy_from_slice(&f[2 * m..]);
-                let rss = solve(ws, y, lx);
+                let rss = match lane {
+                    Some((r, lanes)) => ws.grid_rss[k * lanes + r],
+                    None => {
+                        let lx = ws.scan.lx[k];
+                        let f = &ws.scan.factors[3 * m * k..3 * m * (k + 1)];
+                        ws.d.copy_from_slice(&f[..m]);
+                        ws.l1.copy_from_slice(&f[m..2 * m]);
+                        ws.l2.copy_from_slice(&f[2 * m..]);
+                        solve(ws, y, lx)
+                    }
+                };
                 let v = score(rss, ws.scan.edf[k]);
                 if v < best.0 {
                     best = (v, k, grid_ll(k));
@@ -530,6 +710,17 @@ fn check_record(t: &[f64], y: &[f64], weights: Option<&[f64]>) -> Result<()> {
 fn setup(ws: &mut SplineWorkspace, t: &[f64], y: &[f64], weights: Option<&[f64]>) {
     let n = t.len();
     let m = n - 2;
+    // The same times and weights as the last record: only Qᵀy changes.
+    if !ws.setup_t.is_empty() && ws.setup_t == t && ws.setup_w == weights.unwrap_or(&[]) {
+        for j in 0..m {
+            ws.qty[j] = ws.qa[j] * y[j] + ws.qb[j] * y[j + 1] + ws.qc[j] * y[j + 2];
+        }
+        return;
+    }
+    ws.setup_t.clear();
+    ws.setup_t.extend_from_slice(t);
+    ws.setup_w.clear();
+    ws.setup_w.extend_from_slice(weights.unwrap_or(&[]));
     let t0 = t[0];
     let tscale = t[n - 1] - t0;
     let resize = |v: &mut Vec<f64>, k: usize| {
@@ -618,6 +809,7 @@ fn build_scan(
     scan.h.clear();
     scan.factors.clear();
     scan.edf.clear();
+    scan.lx.clear();
     scan.attempts = 0;
     for k in 0..=steps {
         let lx = 10f64.powf(grid_ll(k));
@@ -634,6 +826,7 @@ fn build_scan(
         scan.factors.extend_from_slice(&ws.l1);
         scan.factors.extend_from_slice(&ws.l2);
         scan.edf.push(trace(ws, n, lx));
+        scan.lx.push(lx);
     }
     scan.h.extend_from_slice(&ws.h);
     scan.w.clear();
@@ -916,6 +1109,79 @@ mod tests {
                 assert_eq!(solve(&mut check, y, lx), rss, "scan point {k}");
             }
             assert!(!shared.scan.edf.is_empty());
+        }
+    }
+
+    /// Three records fitted side by side give, bit for bit, what three `smooth_into` calls
+    /// give: GCV and known-σ records mixed, with and without weights, and the one-by-one
+    /// fallbacks (a fixed λ, differing grids).
+    #[test]
+    fn records_fitted_side_by_side_match_one_by_one() {
+        let t: Vec<f64> = (0..96)
+            .map(|i| i as f64 * 1e-7 + (i % 2) as f64 * 1e-9)
+            .collect();
+        let weights: Vec<f64> = (0..96).map(|i| 1.0 + (i % 7) as f64 * 0.1).collect();
+        let ys: Vec<Vec<f64>> = (0..3)
+            .map(|c| {
+                t.iter()
+                    .enumerate()
+                    .map(|(i, x)| {
+                        let wave = 1e-6 * (x * 2e6 - 4.0 + c as f64).tanh();
+                        wave + 3e-8 * (((i * 7919 + c * 104_729) % 1000) as f64 / 500.0 - 1.0)
+                    })
+                    .collect()
+            })
+            .collect();
+        let gcv = SplineConfig::default();
+        let sigma = SplineConfig {
+            smoothing: Smoothing::NoiseSigma(1.7e-8),
+            ..SplineConfig::default()
+        };
+        let fixed = SplineConfig {
+            smoothing: Smoothing::Fixed(1e-21),
+            ..SplineConfig::default()
+        };
+        let dense = SplineConfig {
+            grid_per_decade: 4,
+            ..SplineConfig::default()
+        };
+        let n = t.len();
+        let cases: [([&SplineConfig; 3], bool, bool); 4] = [
+            ([&gcv, &sigma, &gcv], false, true),
+            ([&sigma, &gcv, &sigma], true, true),
+            ([&gcv, &fixed, &gcv], false, false),
+            ([&gcv, &dense, &gcv], false, false),
+        ];
+        let mut ws = SplineWorkspace::new();
+        for (cfgs, weighted, interleaved) in cases {
+            let w = weighted.then_some(weights.as_slice());
+            let mut values = vec![vec![0.0; n]; 3];
+            let mut rates = vec![vec![0.0; n]; 3];
+            let (v, r) = (values.as_mut_slice(), rates.as_mut_slice());
+            let ([v0, v1, v2], [r0, r1, r2]) = (v, r) else {
+                unreachable!()
+            };
+            ws.grid_rss.clear();
+            let infos = smooth_many_into(
+                &t,
+                [&ys[0], &ys[1], &ys[2]],
+                w,
+                cfgs,
+                &mut ws,
+                [v0, v1, v2],
+                [r0, r1, r2],
+            );
+            assert_eq!(!ws.grid_rss.is_empty(), interleaved);
+            for c in 0..3 {
+                let (mut v, mut r) = (vec![0.0; n], vec![0.0; n]);
+                let mut fresh = SplineWorkspace::new();
+                let one = smooth_into(&t, &ys[c], w, cfgs[c], &mut fresh, &mut v, &mut r).unwrap();
+                // Debug text: equal for equal bits, and for the NaN of a fixed λ's criterion.
+                let many = format!("{:?}", infos[c].as_ref().unwrap());
+                assert_eq!(many, format!("{one:?}"), "record {c}");
+                assert_eq!(values[c], v, "record {c}");
+                assert_eq!(rates[c], r, "record {c}");
+            }
         }
     }
 }

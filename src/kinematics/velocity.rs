@@ -22,7 +22,9 @@ use std::sync::Mutex;
 
 use rayon::prelude::*;
 
-use super::spline::{smooth, smooth_into, Smoothing, SplineConfig, SplineWorkspace};
+use super::spline::{
+    smooth, smooth_into, smooth_many_into, Smoothing, SplineConfig, SplineInfo, SplineWorkspace,
+};
 use crate::{Error, Result};
 
 /// How each record's smoothing parameter is chosen.
@@ -277,7 +279,10 @@ pub fn velocities(d: &DisplacementSeries<'_>, cfg: &VelocityConfig) -> Result<Ve
             let res: Vec<Result<PointOut>> = (c0..c1)
                 .into_par_iter()
                 .map_init(
-                    || (SplineWorkspace::new(), vec![0.0; nt], vec![0.0; nt]),
+                    || {
+                        let scratch = std::array::from_fn(|_| vec![0.0; nt]);
+                        (SplineWorkspace::new(), scratch, vec![0.0; nt])
+                    },
                     |(ws, value, gain), p| point(d, cfg, &table, p, ws, value, gain),
                 )
                 .collect();
@@ -310,7 +315,7 @@ fn point(
     table: &GainTable<'_>,
     p: usize,
     ws: &mut SplineWorkspace,
-    value: &mut [f64],
+    value: &mut [Vec<f64>; 3],
     gain: &mut [f64],
 ) -> Result<PointOut> {
     let nt = d.t_s.len();
@@ -331,11 +336,13 @@ fn point(
     }
     let complete = frames.len() == nt;
     let t: Vec<f64> = frames.iter().map(|&k| d.t_s[k]).collect();
-    let mut y = vec![0.0; frames.len()];
-    for c in 0..3 {
-        for (yi, &k) in y.iter_mut().zip(&frames) {
-            *yi = d.components[c][k * np + p];
-        }
+    let ys: [Vec<f64>; 3] = std::array::from_fn(|c| {
+        frames
+            .iter()
+            .map(|&k| d.components[c][k * np + p])
+            .collect()
+    });
+    let scfgs: [SplineConfig; 3] = std::array::from_fn(|c| {
         let sigma = d.sigma_m[p][c];
         let smoothing = match cfg.smoothing {
             VelocitySmoothing::Gcv => Smoothing::Gcv,
@@ -348,15 +355,41 @@ fn point(
                 }
             }
         };
-        let scfg = SplineConfig {
+        SplineConfig {
             smoothing,
             grid_per_decade: cfg.grid_per_decade,
             log10_tolerance: cfg.log10_tolerance,
-        };
+        }
+    });
+    // Complete records share their times: the three components' λ scans run side by side
+    // (the same numbers as one by one, see `smooth_many_into`).
+    let mut batch: [Option<Result<SplineInfo>>; 3] = [None, None, None];
+    if complete && !matches!(cfg.smoothing, VelocitySmoothing::Fixed(_)) {
+        let [v0, v1, v2] = &mut out.v;
+        let [s0, s1, s2] = value;
+        batch = smooth_many_into(
+            &t,
+            [&ys[0], &ys[1], &ys[2]],
+            None,
+            [&scfgs[0], &scfgs[1], &scfgs[2]],
+            ws,
+            [s0, s1, s2],
+            [v0, v1, v2],
+        )
+        .map(Some);
+    }
+    for c in 0..3 {
+        let y = &ys[c];
+        let scfg = &scfgs[c];
+        let sigma = d.sigma_m[p][c];
         let lambda;
         if complete {
             let rate = &mut out.v[c];
-            match smooth_into(&t, &y, None, &scfg, ws, value, rate) {
+            let fitted = match batch[c].take() {
+                Some(fit) => fit,
+                None => smooth_into(&t, y, None, scfg, ws, &mut value[0], rate),
+            };
+            match fitted {
                 Ok(info) => lambda = info.lambda,
                 Err(_) => {
                     out.status = PointVelocityStatus::FitFailed;
@@ -365,7 +398,7 @@ fn point(
                 }
             }
         } else {
-            let fit = match smooth(&t, &y, None, &scfg) {
+            let fit = match smooth(&t, y, None, scfg) {
                 Ok(f) => f,
                 Err(_) => {
                     out.status = PointVelocityStatus::FitFailed;

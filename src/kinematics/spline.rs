@@ -162,6 +162,9 @@ pub struct SplineWorkspace {
     qty_many: Vec<f64>,
     u_many: Vec<f64>,
     gamma_many: Vec<f64>,
+    d_many: Vec<f64>,
+    l1_many: Vec<f64>,
+    l2_many: Vec<f64>,
 }
 
 /// The λ scan's factorisations and traces, which depend on the times, the weights and the
@@ -273,15 +276,29 @@ pub fn smooth_into(
     value: &mut [f64],
     rate: &mut [f64],
 ) -> Result<SplineInfo> {
-    smooth_record(t, y, weights, cfg, ws, value, rate, None)
+    let n = t.len();
+    match prepare(t, y, weights, cfg, ws, value, rate, None)? {
+        Prepared::Fixed(info) => {
+            write_rates(ws, n, value, rate);
+            Ok(info)
+        }
+        Prepared::Search(mut s) => {
+            while let Some(u) = s.brent.next()? {
+                let (rss, edf) = evaluate(ws, y, 10f64.powf(u), true)?;
+                s.evals += 1;
+                s.brent.update(u, score(s.sigma2, n, rss, edf));
+            }
+            finish(ws, t, y, weights, s, value, rate)
+        }
+    }
 }
 
 /// Smooth `R` records that share their times and weights (the three displacement components
 /// of one point), each with its own configuration, into `values[r]` and `rates[r]`. The
-/// results are bit for bit those of `R` calls of [`smooth_into`]; the λ scan's banded solves
-/// of the records run interleaved (independent recursions side by side), which is faster.
-/// The records must share `grid_per_decade` for the interleaving; otherwise (or for fixed
-/// λ) they are fitted one by one.
+/// results are bit for bit those of `R` calls of [`smooth_into`]: the records' λ scans and
+/// Brent searches run side by side (independent recursions interleaved, the same operations
+/// on the same numbers per record), which is faster. The records must share
+/// `grid_per_decade` and choose λ by a criterion; otherwise they are fitted one by one.
 #[allow(clippy::too_many_arguments)]
 pub fn smooth_many_into<const R: usize>(
     t: &[f64],
@@ -298,33 +315,85 @@ pub fn smooth_many_into<const R: usize>(
                 && c.grid_per_decade == cfgs[0].grid_per_decade
                 && c.validate().is_ok()
         })
-        && ys.iter().all(|y| check_record(t, y, weights).is_ok());
-    let lanes = shared
-        .then(|| grid_residuals(t, ys, weights, cfgs[0].grid_per_decade, ws))
-        .and_then(|r| r.ok())
-        .is_some();
-    let mut values = values.into_iter();
-    let mut rates = rates.into_iter();
-    std::array::from_fn(|r| {
-        let (value, rate) = (values.next(), rates.next());
-        match (value, rate) {
-            (Some(value), Some(rate)) => smooth_record(
-                t,
-                ys[r],
-                weights,
-                cfgs[r],
-                ws,
-                value,
-                rate,
-                lanes.then_some((r, R)),
-            ),
-            _ => unreachable!("R values and R rates"),
+        && ys.iter().all(|y| check_record(t, y, weights).is_ok())
+        && grid_residuals(t, ys, weights, cfgs[0].grid_per_decade, ws).is_ok();
+    let mut values = values;
+    let mut rates = rates;
+    if !shared {
+        return std::array::from_fn(|r| {
+            smooth_into(t, ys[r], weights, cfgs[r], ws, values[r], rates[r])
+        });
+    }
+    let n = t.len();
+    let mut out: [Option<Result<SplineInfo>>; R] = std::array::from_fn(|_| None);
+    let mut searches: [Option<Search>; R] = std::array::from_fn(|_| None);
+    for r in 0..R {
+        match prepare(
+            t,
+            ys[r],
+            weights,
+            cfgs[r],
+            ws,
+            values[r],
+            rates[r],
+            Some((r, R)),
+        ) {
+            Ok(Prepared::Search(s)) => searches[r] = Some(s),
+            Ok(Prepared::Fixed(_)) => {
+                out[r] = Some(Err(Error::invalid(
+                    "smoothing",
+                    "fixed λ in a shared search",
+                )))
+            }
+            Err(e) => out[r] = Some(Err(e)),
         }
-    })
+    }
+    // The Brent searches in lockstep: each round evaluates every unfinished record's next λ.
+    loop {
+        let mut next: [Option<f64>; R] = [None; R];
+        for r in 0..R {
+            if let Some(s) = searches[r].as_mut() {
+                match s.brent.next() {
+                    Ok(Some(u)) => next[r] = Some(u),
+                    Ok(None) => {}
+                    Err(e) => {
+                        out[r] = Some(Err(e));
+                        searches[r] = None;
+                    }
+                }
+            }
+        }
+        let Some(any) = next.iter().flatten().next().copied() else {
+            break;
+        };
+        // Records already done ride along at another record's λ; their numbers are dropped.
+        let lx: [f64; R] = std::array::from_fn(|r| 10f64.powf(next[r].unwrap_or(any)));
+        let res = evaluate_lanes(ws, ys, lx);
+        for (r, res) in res.into_iter().enumerate() {
+            if let (Some(u), Some(s)) = (next[r], searches[r].as_mut()) {
+                match res {
+                    Ok((rss, edf)) => {
+                        s.evals += 1;
+                        s.brent.update(u, score(s.sigma2, n, rss, edf));
+                    }
+                    Err(e) => {
+                        out[r] = Some(Err(e));
+                        searches[r] = None;
+                    }
+                }
+            }
+        }
+    }
+    for r in 0..R {
+        if let Some(s) = searches[r].take() {
+            out[r] = Some(finish(ws, t, ys[r], weights, s, values[r], rates[r]));
+        }
+    }
+    out.map(|o| o.unwrap_or_else(|| Err(Error::invalid("smoothing", "record not fitted"))))
 }
 
-/// Fill `ws.grid_rss` with every record's residual sum at every scan point (`R` per point),
-/// building the scan if needed.
+/// Fill `ws.grid_rss` with every record's residual sum at every scan point (`R` per point)
+/// and `ws.qty_many` with the records' `Qᵀy`, building the scan if needed.
 fn grid_residuals<const R: usize>(
     t: &[f64],
     ys: [&[f64]; R],
@@ -362,52 +431,15 @@ fn grid_residuals<const R: usize>(
         }
     }
     grid_rss.clear();
+    let q = QParts { qa, qb, qc, w };
     for (k, &lx) in scan.lx.iter().enumerate() {
         let f = &scan.factors[3 * m * k..3 * m * (k + 1)];
-        let (d, l1, l2) = (&f[..m], &f[m..2 * m], &f[2 * m..]);
-        // The operations of `solve`, lane by lane, in the same order.
-        for i in 0..m {
-            for r in 0..R {
-                let mut u = qty_many[i * R + r];
-                if i >= 1 {
-                    u -= l1[i - 1] * u_many[(i - 1) * R + r];
-                }
-                if i >= 2 {
-                    u -= l2[i - 2] * u_many[(i - 2) * R + r];
-                }
-                u_many[i * R + r] = u;
-            }
-        }
-        for i in (0..m).rev() {
-            for r in 0..R {
-                let mut gm = u_many[i * R + r] / d[i];
-                if i + 1 < m {
-                    gm -= l1[i] * gamma_many[(i + 1) * R + r];
-                }
-                if i + 2 < m {
-                    gm -= l2[i] * gamma_many[(i + 2) * R + r];
-                }
-                gamma_many[i * R + r] = gm;
-            }
-        }
-        let mut rss = [0.0f64; R];
-        for i in 0..n {
-            for r in 0..R {
-                let mut qg = 0.0;
-                if i < m {
-                    qg += qa[i] * gamma_many[i * R + r];
-                }
-                if i >= 1 && i - 1 < m {
-                    qg += qb[i - 1] * gamma_many[(i - 1) * R + r];
-                }
-                if i >= 2 && i - 2 < m {
-                    qg += qc[i - 2] * gamma_many[(i - 2) * R + r];
-                }
-                let yi = ys[r][i];
-                let g = yi - lx * qg / w[i];
-                rss[r] += w[i] * (yi - g) * (yi - g);
-            }
-        }
+        let fac = Factors {
+            d: &f[..m],
+            l1: &f[m..2 * m],
+            l2: &f[2 * m..],
+        };
+        let rss = solve_lanes::<R, true>(&q, &fac, qty_many, ys, [lx; R], u_many, gamma_many);
         grid_rss.extend_from_slice(&rss);
     }
     Ok(())
@@ -427,10 +459,164 @@ fn scan_range(ws: &SplineWorkspace, n: usize, grid_per_decade: usize) -> (f64, f
     (lo, hi, steps)
 }
 
-/// [`smooth_into`], with the scan's residual sums taken from lane `lane.0` of the `lane.1`
-/// records in `ws.grid_rss` (filled by [`grid_residuals`] for these times and this `y`).
+/// The criterion: GCV `n·Σ w r² / (n − tr A)²`, or with a known σ the unbiased risk
+/// `Σ w r²/n − σ² + 2σ² tr A / n`.
+fn score(sigma2: Option<f64>, n: usize, rss: f64, edf: f64) -> f64 {
+    let nf = n as f64;
+    match sigma2 {
+        None => {
+            let dof = nf - edf;
+            if dof <= 1e-9 * nf {
+                f64::INFINITY
+            } else {
+                nf * rss / (dof * dof)
+            }
+        }
+        Some(s2) => rss / nf - s2 + 2.0 * s2 * edf / nf,
+    }
+}
+
+/// A record after its checks and the λ scan: a fixed λ already solved, or the bracket for
+/// Brent's refinement.
+enum Prepared {
+    Fixed(SplineInfo),
+    Search(Search),
+}
+
+/// One record's λ search between its scan and its final solve.
+struct Search {
+    brent: Brent,
+    sigma2: Option<f64>,
+    evals: usize,
+    at_bound: bool,
+    tscale: f64,
+}
+
+/// Brent's minimisation (parabolic steps with a golden-section fallback; R. P. Brent,
+/// "Algorithms for Minimization without Derivatives", 1973, ch. 5) in log10 λ, as a state
+/// machine: [`Brent::next`] proposes the abscissa to evaluate, [`Brent::update`] takes its
+/// score.
+struct Brent {
+    a: f64,
+    b: f64,
+    x: f64,
+    w: f64,
+    v: f64,
+    fx: f64,
+    fw: f64,
+    fv: f64,
+    d: f64,
+    e: f64,
+    tol1: f64,
+    tol2: f64,
+    iterations: usize,
+}
+
+impl Brent {
+    /// Search `[a, b]` from `x`, whose score `fx` is known, to `log10_tolerance`.
+    fn new(a: f64, b: f64, x: f64, fx: f64, log10_tolerance: f64) -> Self {
+        let tol1 = 0.5 * log10_tolerance;
+        Brent {
+            a,
+            b,
+            x,
+            w: x,
+            v: x,
+            fx,
+            fw: fx,
+            fv: fx,
+            d: 0.0,
+            e: 0.0,
+            tol1,
+            tol2: 2.0 * tol1,
+            iterations: 0,
+        }
+    }
+
+    /// The next abscissa to evaluate, or `None` once the bracket is within the tolerance.
+    fn next(&mut self) -> Result<Option<f64>> {
+        const CGOLD: f64 = 0.381_966_011_250_105_1;
+        let (a, b, x, tol1, tol2) = (self.a, self.b, self.x, self.tol1, self.tol2);
+        let xm = 0.5 * (a + b);
+        if (x - xm).abs() <= tol2 - 0.5 * (b - a) {
+            return Ok(None);
+        }
+        self.iterations += 1;
+        if self.iterations > 200 {
+            return Err(Error::NotConverged {
+                solver: "Brent search for the smoothing parameter".into(),
+                iterations: self.iterations,
+                detail: format!("bracket still {:.3e} decades wide", b - a),
+            });
+        }
+        let golden = |x: f64| if x >= xm { a - x } else { b - x };
+        let (w, v, fx, fw, fv) = (self.w, self.v, self.fx, self.fw, self.fv);
+        if self.e.abs() > tol1 {
+            let r = (x - w) * (fx - fv);
+            let mut q = (x - v) * (fx - fw);
+            let mut p = (x - v) * q - (x - w) * r;
+            q = 2.0 * (q - r);
+            if q > 0.0 {
+                p = -p;
+            }
+            q = q.abs();
+            let etemp = self.e;
+            self.e = self.d;
+            if p.abs() >= (0.5 * q * etemp).abs() || p <= q * (a - x) || p >= q * (b - x) {
+                self.e = golden(x);
+                self.d = CGOLD * self.e;
+            } else {
+                self.d = p / q;
+                let u = x + self.d;
+                if u - a < tol2 || b - u < tol2 {
+                    self.d = tol1.copysign(xm - x);
+                }
+            }
+        } else {
+            self.e = golden(x);
+            self.d = CGOLD * self.e;
+        }
+        let d = self.d;
+        Ok(Some(if d.abs() >= tol1 {
+            x + d
+        } else {
+            x + tol1.copysign(d)
+        }))
+    }
+
+    /// Take the score `fu` of the abscissa `u` that [`Brent::next`] proposed.
+    fn update(&mut self, u: f64, fu: f64) {
+        let x = self.x;
+        if fu <= self.fx {
+            if u >= x {
+                self.a = x;
+            } else {
+                self.b = x;
+            }
+            (self.v, self.fv) = (self.w, self.fw);
+            (self.w, self.fw) = (x, self.fx);
+            (self.x, self.fx) = (u, fu);
+        } else {
+            if u < x {
+                self.a = u;
+            } else {
+                self.b = u;
+            }
+            if fu <= self.fw || self.w == x {
+                (self.v, self.fv) = (self.w, self.fw);
+                (self.w, self.fw) = (u, fu);
+            } else if fu <= self.fv || self.v == x || self.v == self.w {
+                (self.v, self.fv) = (u, fu);
+            }
+        }
+    }
+}
+
+/// Check one record, set the workspace up for it and, for a fixed λ, solve; for a criterion,
+/// scan λ (the scan's residual sums taken from lane `lane.0` of the `lane.1` records in
+/// `ws.grid_rss` when [`grid_residuals`] filled it for these times) and return the bracket.
 #[allow(clippy::too_many_arguments)]
-fn smooth_record(
+fn prepare(
     t: &[f64],
     y: &[f64],
     weights: Option<&[f64]>,
@@ -439,7 +625,7 @@ fn smooth_record(
     value: &mut [f64],
     rate: &mut [f64],
     lane: Option<(usize, usize)>,
-) -> Result<SplineInfo> {
+) -> Result<Prepared> {
     cfg.validate()?;
     let n = t.len();
     check_record(t, y, weights)?;
@@ -454,169 +640,98 @@ fn smooth_record(
     let m = n - 2;
 
     // λ in scaled time: λ_x = λ_t / T³.
-    let info = match cfg.smoothing {
+    let sigma2 = match cfg.smoothing {
         Smoothing::Fixed(lambda) => {
             let lx = lambda / tscale.powi(3);
             let (rss, edf) = evaluate(ws, y, lx, false)?;
-            SplineInfo {
+            return Ok(Prepared::Fixed(SplineInfo {
                 lambda,
                 edf,
                 rss,
                 criterion: f64::NAN,
                 at_bound: false,
                 evaluations: 1,
-            }
+            }));
         }
-        Smoothing::Gcv | Smoothing::NoiseSigma(_) => {
-            let sigma2 = match cfg.smoothing {
-                Smoothing::NoiseSigma(s) => Some(s * s),
-                _ => None,
-            };
-            let nf = n as f64;
-            let score = |rss: f64, edf: f64| -> f64 {
-                match sigma2 {
-                    None => {
-                        let dof = nf - edf;
-                        if dof <= 1e-9 * nf {
-                            f64::INFINITY
-                        } else {
-                            nf * rss / (dof * dof)
-                        }
-                    }
-                    Some(s2) => rss / nf - s2 + 2.0 * s2 * edf / nf,
-                }
-            };
-            let (lo, hi, steps) = scan_range(ws, n, cfg.grid_per_decade);
-            let mut best = (f64::INFINITY, 0usize, lo);
-            let grid_ll = |k: usize| lo + (hi - lo) * k as f64 / steps as f64;
-            let mut lane = lane;
-            if !ws.scan.matches(&ws.h, &ws.w, cfg.grid_per_decade) {
-                build_scan(ws, steps, grid_ll, cfg.grid_per_decade)?;
-                lane = None;
-            }
-            let mut evals = ws.scan.attempts;
-            let done = ws.scan.edf.len();
-            if lane.is_some_and(|(r, lanes)| r >= lanes || ws.grid_rss.len() != done * lanes) {
-                lane = None;
-            }
-            for k in 0..done {
-                let rss = match lane {
-                    Some((r, lanes)) => ws.grid_rss[k * lanes + r],
-                    None => {
-                        let lx = ws.scan.lx[k];
-                        let f = &ws.scan.factors[3 * m * k..3 * m * (k + 1)];
-                        ws.d.copy_from_slice(&f[..m]);
-                        ws.l1.copy_from_slice(&f[m..2 * m]);
-                        ws.l2.copy_from_slice(&f[2 * m..]);
-                        solve(ws, y, lx)
-                    }
-                };
-                let v = score(rss, ws.scan.edf[k]);
-                if v < best.0 {
-                    best = (v, k, grid_ll(k));
-                }
-            }
-            let last = done - 1;
-            let hi = lo + (hi - lo) * last as f64 / steps as f64;
-            let dl = (hi - lo) / last.max(1) as f64;
-            let at_bound = best.1 == 0 || best.1 == last;
-            // Brent's minimisation (parabolic steps with a golden-section fallback; R. P.
-            // Brent, "Algorithms for Minimization without Derivatives", 1973, ch. 5) on the
-            // bracket around the best grid point, whose score is already known.
-            let (mut a, mut b) = ((best.2 - dl).max(lo), (best.2 + dl).min(hi));
-            const CGOLD: f64 = 0.381_966_011_250_105_1;
-            let tol1 = 0.5 * cfg.log10_tolerance;
-            let tol2 = 2.0 * tol1;
-            let (mut x, mut w, mut v) = (best.2, best.2, best.2);
-            let (mut fx, mut fw, mut fv) = (best.0, best.0, best.0);
-            let (mut d, mut e) = (0.0f64, 0.0f64);
-            let mut iterations = 0;
-            loop {
-                let xm = 0.5 * (a + b);
-                if (x - xm).abs() <= tol2 - 0.5 * (b - a) {
-                    break;
-                }
-                iterations += 1;
-                if iterations > 200 {
-                    return Err(Error::NotConverged {
-                        solver: "Brent search for the smoothing parameter".into(),
-                        iterations,
-                        detail: format!("bracket still {:.3e} decades wide", b - a),
-                    });
-                }
-                let golden = |x: f64| if x >= xm { a - x } else { b - x };
-                if e.abs() > tol1 {
-                    let r = (x - w) * (fx - fv);
-                    let mut q = (x - v) * (fx - fw);
-                    let mut p = (x - v) * q - (x - w) * r;
-                    q = 2.0 * (q - r);
-                    if q > 0.0 {
-                        p = -p;
-                    }
-                    q = q.abs();
-                    let etemp = e;
-                    e = d;
-                    if p.abs() >= (0.5 * q * etemp).abs() || p <= q * (a - x) || p >= q * (b - x) {
-                        e = golden(x);
-                        d = CGOLD * e;
-                    } else {
-                        d = p / q;
-                        let u = x + d;
-                        if u - a < tol2 || b - u < tol2 {
-                            d = tol1.copysign(xm - x);
-                        }
-                    }
-                } else {
-                    e = golden(x);
-                    d = CGOLD * e;
-                }
-                let u = if d.abs() >= tol1 {
-                    x + d
-                } else {
-                    x + tol1.copysign(d)
-                };
-                let (rss, edf) = evaluate(ws, y, 10f64.powf(u), true)?;
-                let fu = score(rss, edf);
-                evals += 1;
-                if fu <= fx {
-                    if u >= x {
-                        a = x;
-                    } else {
-                        b = x;
-                    }
-                    (v, fv) = (w, fw);
-                    (w, fw) = (x, fx);
-                    (x, fx) = (u, fu);
-                } else {
-                    if u < x {
-                        a = u;
-                    } else {
-                        b = u;
-                    }
-                    if fu <= fw || w == x {
-                        (v, fv) = (w, fw);
-                        (w, fw) = (u, fu);
-                    } else if fu <= fv || v == x || v == w {
-                        (v, fv) = (u, fu);
-                    }
-                }
-            }
-            let ll = x;
-            let (rss, edf) = evaluate(ws, y, 10f64.powf(ll), true)?;
-            evals += 1;
-            SplineInfo {
-                lambda: 10f64.powf(ll) * tscale.powi(3),
-                edf,
-                rss,
-                criterion: score(rss, edf),
-                at_bound,
-                evaluations: evals,
-            }
-        }
+        Smoothing::Gcv => None,
+        Smoothing::NoiseSigma(s) => Some(s * s),
     };
+    let (lo, hi, steps) = scan_range(ws, n, cfg.grid_per_decade);
+    let mut best = (f64::INFINITY, 0usize, lo);
+    let grid_ll = |k: usize| lo + (hi - lo) * k as f64 / steps as f64;
+    let mut lane = lane;
+    if !ws.scan.matches(&ws.h, &ws.w, cfg.grid_per_decade) {
+        build_scan(ws, steps, grid_ll, cfg.grid_per_decade)?;
+        lane = None;
+    }
+    let evals = ws.scan.attempts;
+    let done = ws.scan.edf.len();
+    if lane.is_some_and(|(r, lanes)| r >= lanes || ws.grid_rss.len() != done * lanes) {
+        lane = None;
+    }
+    for k in 0..done {
+        let rss = match lane {
+            Some((r, lanes)) => ws.grid_rss[k * lanes + r],
+            None => {
+                let lx = ws.scan.lx[k];
+                let f = &ws.scan.factors[3 * m * k..3 * m * (k + 1)];
+                ws.d.copy_from_slice(&f[..m]);
+                ws.l1.copy_from_slice(&f[m..2 * m]);
+                ws.l2.copy_from_slice(&f[2 * m..]);
+                solve(ws, y, lx)
+            }
+        };
+        let v = score(sigma2, n, rss, ws.scan.edf[k]);
+        if v < best.0 {
+            best = (v, k, grid_ll(k));
+        }
+    }
+    let last = done - 1;
+    let hi = lo + (hi - lo) * last as f64 / steps as f64;
+    let dl = (hi - lo) / last.max(1) as f64;
+    let at_bound = best.1 == 0 || best.1 == last;
+    // Brent on the bracket around the best grid point, whose score is already known.
+    let (a, b) = ((best.2 - dl).max(lo), (best.2 + dl).min(hi));
+    Ok(Prepared::Search(Search {
+        brent: Brent::new(a, b, best.2, best.0, cfg.log10_tolerance),
+        sigma2,
+        evals,
+        at_bound,
+        tscale,
+    }))
+}
 
-    // Values and analytic first derivatives of the cubic pieces at the knots.
-    let x = &ws.x;
+/// The final solve at the λ the search chose, and the values and rates.
+fn finish(
+    ws: &mut SplineWorkspace,
+    t: &[f64],
+    y: &[f64],
+    weights: Option<&[f64]>,
+    s: Search,
+    value: &mut [f64],
+    rate: &mut [f64],
+) -> Result<SplineInfo> {
+    let n = t.len();
+    // Qᵀy of this record (another record's may be in the workspace).
+    setup(ws, t, y, weights);
+    let ll = s.brent.x;
+    let (rss, edf) = evaluate(ws, y, 10f64.powf(ll), true)?;
+    let info = SplineInfo {
+        lambda: 10f64.powf(ll) * s.tscale.powi(3),
+        edf,
+        rss,
+        criterion: score(s.sigma2, n, rss, edf),
+        at_bound: s.at_bound,
+        evaluations: s.evals + 1,
+    };
+    write_rates(ws, n, value, rate);
+    Ok(info)
+}
+
+/// Values and analytic first derivatives of the cubic pieces at the knots, from the last
+/// solve in `ws`.
+fn write_rates(ws: &SplineWorkspace, n: usize, value: &mut [f64], rate: &mut [f64]) {
+    let tscale = ws.setup_t[n - 1] - ws.setup_t[0];
     let h = &ws.h;
     let g = &ws.g;
     let gam = |i: usize| -> f64 {
@@ -626,7 +741,6 @@ fn smooth_record(
             ws.gamma[i - 1]
         }
     };
-    let _ = x;
     for i in 0..n {
         value[i] = g[i];
         let dx = if i < n - 1 {
@@ -636,7 +750,6 @@ fn smooth_record(
         };
         rate[i] = dx / tscale;
     }
-    Ok(info)
 }
 
 fn check_record(t: &[f64], y: &[f64], weights: Option<&[f64]>) -> Result<()> {
@@ -849,6 +962,89 @@ fn evaluate(ws: &mut SplineWorkspace, y: &[f64], lx: f64, want_trace: bool) -> R
     Ok((rss, edf))
 }
 
+/// `R` records' [`evaluate`] (with the trace) at their own λ, side by side: the factors,
+/// substitutions and traces of the records interleaved in `ws`'s lane buffers, with
+/// `ws.qty_many` holding the records' `Qᵀy`.
+fn evaluate_lanes<const R: usize>(
+    ws: &mut SplineWorkspace,
+    ys: [&[f64]; R],
+    lx: [f64; R],
+) -> [Result<(f64, f64)>; R] {
+    let m = ws.d.len();
+    let n = m + 2;
+    let SplineWorkspace {
+        qa,
+        qb,
+        qc,
+        w,
+        r0,
+        r1,
+        m0,
+        m1,
+        m2,
+        qty_many,
+        u_many,
+        gamma_many,
+        d_many,
+        l1_many,
+        l2_many,
+        ..
+    } = ws;
+    for v in [&mut *d_many, &mut *l1_many, &mut *l2_many] {
+        v.clear();
+        v.resize(m * R, 0.0);
+    }
+    let bands = Bands { r0, r1, m0, m1, m2 };
+    let failed = factorise_lanes::<R>(&bands, lx, d_many, l1_many, l2_many);
+    let fac = Factors {
+        d: d_many,
+        l1: l1_many,
+        l2: l2_many,
+    };
+    let q = QParts { qa, qb, qc, w };
+    let rss = solve_lanes::<R, false>(&q, &fac, qty_many, ys, lx, u_many, gamma_many);
+    let tr = trace_lanes::<R>(&bands, &fac, n, lx);
+    std::array::from_fn(|r| match failed[r] {
+        Some((i, d)) => Err(pivot_error(i, d, lx[r])),
+        None => Ok((rss[r], tr[r])),
+    })
+}
+
+/// The bands of `R` and `M = QᵀW⁻¹Q`.
+struct Bands<'a> {
+    r0: &'a [f64],
+    r1: &'a [f64],
+    m0: &'a [f64],
+    m1: &'a [f64],
+    m2: &'a [f64],
+}
+
+/// `Q`'s three diagonals and the normalised weights.
+struct QParts<'a> {
+    qa: &'a [f64],
+    qb: &'a [f64],
+    qc: &'a [f64],
+    w: &'a [f64],
+}
+
+/// The banded LDLᵀ factors, one record's or `R` records' interleaved.
+struct Factors<'a> {
+    d: &'a [f64],
+    l1: &'a [f64],
+    l2: &'a [f64],
+}
+
+fn pivot_error(i: usize, d: f64, lx: f64) -> Error {
+    Error::NotConverged {
+        solver: "banded Cholesky factorisation of the smoothing-spline system".into(),
+        iterations: i,
+        detail: format!("pivot {d:e} at row {i} for lambda {lx:e} (scaled): the system is not positive definite in floating point"),
+    }
+}
+
+// The one-record kernels below and the `_lanes` kernels further down do the same operations
+// in the same order (the tests compare them bit for bit); the one-record ones stay separate
+// because the generic ones, instantiated for one lane, ran 30 % slower.
 /// Banded LDLᵀ of `B = R + λM` into `ws.d`, `ws.l1`, `ws.l2`.
 fn factorise(ws: &mut SplineWorkspace, lx: f64) -> Result<()> {
     let m = ws.d.len();
@@ -869,11 +1065,7 @@ fn factorise(ws: &mut SplineWorkspace, lx: f64) -> Result<()> {
             d -= ws.l2[i - 2] * ws.l2[i - 2] * ws.d[i - 2];
         }
         if !(d > 0.0 && d.is_finite()) {
-            return Err(Error::NotConverged {
-                solver: "banded Cholesky factorisation of the smoothing-spline system".into(),
-                iterations: i,
-                detail: format!("pivot {d:e} at row {i} for lambda {lx:e} (scaled): the system is not positive definite in floating point"),
-            });
+            return Err(pivot_error(i, d, lx));
         }
         ws.d[i] = d;
         let mut l1 = b1;
@@ -884,6 +1076,51 @@ fn factorise(ws: &mut SplineWorkspace, lx: f64) -> Result<()> {
         ws.l2[i] = b2 / d;
     }
     Ok(())
+}
+
+/// Banded LDLᵀ of `R` systems `B = R + λ_r M` (interleaved: row `i` of record `r` at
+/// `i·R + r`); per record, the first row whose pivot is not positive and finite, if any.
+/// A record's numbers after its failure are meaningless; the others go on.
+fn factorise_lanes<const R: usize>(
+    bands: &Bands<'_>,
+    lx: [f64; R],
+    dv: &mut [f64],
+    l1v: &mut [f64],
+    l2v: &mut [f64],
+) -> [Option<(usize, f64)>; R] {
+    let m = bands.r0.len().min(dv.len() / R);
+    let mut failed = [None; R];
+    for i in 0..m {
+        for r in 0..R {
+            let lx = lx[r];
+            let at = |k: usize| k * R + r;
+            let b0 = bands.r0[i] + lx * bands.m0[i];
+            let b1 = if i + 1 < m {
+                bands.r1[i] + lx * bands.m1[i]
+            } else {
+                0.0
+            };
+            let b2 = if i + 2 < m { lx * bands.m2[i] } else { 0.0 };
+            let mut d = b0;
+            if i >= 1 {
+                d -= l1v[at(i - 1)] * l1v[at(i - 1)] * dv[at(i - 1)];
+            }
+            if i >= 2 {
+                d -= l2v[at(i - 2)] * l2v[at(i - 2)] * dv[at(i - 2)];
+            }
+            if !(d > 0.0 && d.is_finite()) && failed[r].is_none() {
+                failed[r] = Some((i, d));
+            }
+            dv[at(i)] = d;
+            let mut l1 = b1;
+            if i >= 1 {
+                l1 -= l2v[at(i - 1)] * l1v[at(i - 1)] * dv[at(i - 1)];
+            }
+            l1v[at(i)] = l1 / d;
+            l2v[at(i)] = b2 / d;
+        }
+    }
+    failed
 }
 
 /// With `B` factorised: solve for γ and g and return `Σ w r²`.
@@ -930,6 +1167,73 @@ fn solve(ws: &mut SplineWorkspace, y: &[f64], lx: f64) -> f64 {
     rss
 }
 
+/// Forward, diagonal and backward substitution and `g = y − λ W⁻¹ Q γ` for `R` records
+/// (interleaved as in [`factorise_lanes`]; `SHARED`: one set of factors for all), returning
+/// each record's `Σ w r²`.
+#[allow(clippy::too_many_arguments)]
+fn solve_lanes<const R: usize, const SHARED: bool>(
+    q: &QParts<'_>,
+    fac: &Factors<'_>,
+    qty: &[f64],
+    ys: [&[f64]; R],
+    lx: [f64; R],
+    uv: &mut [f64],
+    gv: &mut [f64],
+) -> [f64; R] {
+    let m = qty.len() / R;
+    let n = m + 2;
+    let f = |k: usize, r: usize| if SHARED { k } else { k * R + r };
+    for i in 0..m {
+        for r in 0..R {
+            let at = |k: usize| k * R + r;
+            let mut u = qty[at(i)];
+            if i >= 1 {
+                u -= fac.l1[f(i - 1, r)] * uv[at(i - 1)];
+            }
+            if i >= 2 {
+                u -= fac.l2[f(i - 2, r)] * uv[at(i - 2)];
+            }
+            uv[at(i)] = u;
+        }
+    }
+    for i in (0..m).rev() {
+        for r in 0..R {
+            let at = |k: usize| k * R + r;
+            let mut gm = uv[at(i)] / fac.d[f(i, r)];
+            if i + 1 < m {
+                gm -= fac.l1[f(i, r)] * gv[at(i + 1)];
+            }
+            if i + 2 < m {
+                gm -= fac.l2[f(i, r)] * gv[at(i + 2)];
+            }
+            gv[at(i)] = gm;
+        }
+    }
+    let gv = &*gv;
+    let fit = |i: usize, r: usize| -> f64 {
+        let at = |k: usize| k * R + r;
+        let mut qg = 0.0;
+        if i < m {
+            qg += q.qa[i] * gv[at(i)];
+        }
+        if i >= 1 && i - 1 < m {
+            qg += q.qb[i - 1] * gv[at(i - 1)];
+        }
+        if i >= 2 && i - 2 < m {
+            qg += q.qc[i - 2] * gv[at(i - 2)];
+        }
+        ys[r][i] - lx[r] * qg / q.w[i]
+    };
+    let mut rss = [0.0f64; R];
+    for (i, &wi) in q.w.iter().enumerate().take(n) {
+        for (r, (acc, y)) in rss.iter_mut().zip(ys.iter()).enumerate() {
+            let (yi, g) = (y[i], fit(i, r));
+            *acc += wi * (yi - g) * (yi - g);
+        }
+    }
+    rss
+}
+
 /// With `B` factorised: `tr A = n − λ tr(B⁻¹ M)`.
 fn trace(ws: &SplineWorkspace, n: usize, lx: f64) -> f64 {
     let m = ws.d.len();
@@ -948,6 +1252,34 @@ fn trace(ws: &SplineWorkspace, n: usize, lx: f64) -> f64 {
         s1n = s1;
     }
     n as f64 - lx * tr
+}
+
+/// `tr A` of `R` factorised records (interleaved): the central band of `B⁻¹` (Hutchinson &
+/// de Hoog 1985) and `tr(B⁻¹ M)`.
+fn trace_lanes<const R: usize>(
+    bands: &Bands<'_>,
+    fac: &Factors<'_>,
+    n: usize,
+    lx: [f64; R],
+) -> [f64; R] {
+    let m = n - 2;
+    // S[i+1][i+1], S[i+2][i+2], S[i+1][i+2] per record.
+    let (mut s0n, mut s0nn, mut s1n) = ([0.0f64; R], [0.0f64; R], [0.0f64; R]);
+    let mut tr = [0.0f64; R];
+    for i in (0..m).rev() {
+        for r in 0..R {
+            let l1 = fac.l1[i * R + r];
+            let l2 = fac.l2[i * R + r];
+            let s2 = -l1 * s1n[r] - l2 * s0nn[r];
+            let s1 = -l1 * s0n[r] - l2 * s1n[r];
+            let s0 = 1.0 / fac.d[i * R + r] - l1 * s1 - l2 * s2;
+            tr[r] += s0 * bands.m0[i] + 2.0 * s1 * bands.m1[i] + 2.0 * s2 * bands.m2[i];
+            s0nn[r] = s0n[r];
+            s0n[r] = s0;
+            s1n[r] = s1;
+        }
+    }
+    std::array::from_fn(|r| n as f64 - lx[r] * tr[r])
 }
 
 #[cfg(test)]
